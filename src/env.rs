@@ -55,3 +55,11 @@ pub trait Environment {
     /// Apply one action (each component in [-1, 1]) for one learning step.
     fn step(&mut self, action: &[f32]) -> Step;
 }
+
+/// Something that chooses actions from observations: a learned actor or a script.
+pub trait Policy {
+    /// Called before the first step of every episode (scripts reset their phase here).
+    fn begin_episode(&mut self) {}
+    /// The action in [-1, 1]^n for `observation`.
+    fn act(&mut self, observation: &[f32]) -> Vec<f32>;
+}

@@ -1,8 +1,10 @@
 //! pegrl: Soft Actor-Critic peg-in-hole insertion through an adaptive hybrid motion/force
 //! controller on simulated UR5e and Franka Panda arms (MuJoCo), with cross-robot transfer.
 
+pub mod config;
 pub mod env;
 pub mod error;
 
-pub use env::{Environment, Outcome, Step};
+pub use env::{Environment, Outcome, Policy, Step};
 pub use error::{Error, Result};
+pub mod sim;

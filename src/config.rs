@@ -1,0 +1,398 @@
+//! Configuration files: robot profiles and the task, parsed from TOML then validated once.
+//!
+//! Downstream code (scene, physics, controller, environment) never re-checks these values.
+//! Every length is in metres, force in newtons, time in seconds, angle in radians.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::sim::kinematics::DhTable;
+
+/// Root of the project's data (models/, configs/, checkpoints/): the current directory if it
+/// has a `configs/` folder, else the source tree the binary was built from.
+pub fn project_root() -> PathBuf {
+    let cwd = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
+    if cwd.join("configs").is_dir() {
+        cwd
+    } else {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    }
+}
+
+fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn parse<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
+    let text = read(path)?;
+    toml::from_str(&text).map_err(|e| Error::Config {
+        path: path.to_path_buf(),
+        message: e.message().to_string(),
+    })
+}
+
+fn check(ok: bool, path: &Path, message: impl FnOnce() -> String) -> Result<()> {
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::Config {
+            path: path.to_path_buf(),
+            message: message(),
+        })
+    }
+}
+
+/// An arm: its MJCF, names, home posture and mounting (`configs/robots/<name>.toml`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotProfile {
+    pub name: String,
+    /// MJCF file of the arm alone, relative to the profile file (absolute after loading).
+    pub model: PathBuf,
+    pub joints: Vec<String>,
+    pub actuators: Vec<String>,
+    /// Site at the origin of the flange body; the peg and its F/T sensor hang from it.
+    pub flange_site: String,
+    /// Home joint angles (rad).
+    pub home: Vec<f64>,
+    /// Robot base position in the world (m).
+    pub mount_pos: [f64; 3],
+    /// Robot base yaw about the world z axis (rad).
+    pub mount_yaw: f64,
+    /// Damping of the damped-least-squares IK (m).
+    pub ik_damping: f64,
+    /// Null-space pull toward home per control tick (dimensionless, 0 = off).
+    pub nullspace_gain: f64,
+    /// The official DH table (kinematics test).
+    pub dh: DhTable,
+}
+
+impl RobotProfile {
+    /// The profile file of a robot by name, e.g. `ur5e` → `configs/robots/ur5e.toml`.
+    pub fn path_for(name: &str) -> PathBuf {
+        project_root().join("configs/robots").join(format!("{name}.toml"))
+    }
+
+    /// Names of the robots that have a profile.
+    pub fn available() -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(project_root().join("configs/robots"))
+            .map(|dir| {
+                dir.filter_map(|e| e.ok())
+                    .filter_map(|e| {
+                        let p = e.path();
+                        (p.extension()? == "toml").then(|| p.file_stem()?.to_str().map(String::from))?
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        names.sort();
+        names
+    }
+
+    /// Load a robot by name; an unknown name lists the known ones.
+    pub fn by_name(name: &str) -> Result<Self> {
+        let path = Self::path_for(name);
+        if !path.is_file() {
+            return Err(Error::Invalid(format!(
+                "unknown robot '{name}' (known: {})",
+                Self::available().join(", ")
+            )));
+        }
+        Self::load(&path)
+    }
+
+    pub fn load(path: &Path) -> Result<Self> {
+        let mut profile: RobotProfile = parse(path)?;
+        if profile.model.is_relative() {
+            let dir = path.parent().unwrap_or(Path::new("."));
+            profile.model = dir.join(&profile.model);
+        }
+        profile.validate(path)?;
+        Ok(profile)
+    }
+
+    fn validate(&self, path: &Path) -> Result<()> {
+        let n = self.joints.len();
+        check(n > 0, path, || "joints must not be empty".into())?;
+        check(self.actuators.len() == n, path, || {
+            format!("{} actuators for {n} joints", self.actuators.len())
+        })?;
+        check(self.home.len() == n, path, || {
+            format!("home has {} angles for {n} joints", self.home.len())
+        })?;
+        check(self.dh.rows.len() == n, path, || {
+            format!("DH table has {} rows for {n} joints", self.dh.rows.len())
+        })?;
+        check(self.ik_damping > 0.0 && self.ik_damping < 1.0, path, || {
+            format!("ik_damping {} must be in (0, 1)", self.ik_damping)
+        })?;
+        check((0.0..=1.0).contains(&self.nullspace_gain), path, || {
+            format!("nullspace_gain {} must be in [0, 1]", self.nullspace_gain)
+        })?;
+        check(self.model.is_file(), path, || {
+            format!("model file {} not found", self.model.display())
+        })?;
+        Ok(())
+    }
+}
+
+/// The peg: a rigid cylinder hanging from the flange, axis along the flange z (down).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PegConfig {
+    /// Diameter (m).
+    pub diameter: f64,
+    /// Length from flange to tip (m).
+    pub length: f64,
+    /// Mass (kg).
+    pub mass: f64,
+}
+
+/// The hole: a polygon of convex boxes in a fixed block.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HoleConfig {
+    /// Diametral clearance between peg and hole (m).
+    pub clearance: f64,
+    /// Depth (m).
+    pub depth: f64,
+    /// Number of wall boxes around the hole (sides of the polygon).
+    pub sides: usize,
+    /// Radial thickness of the wall around the hole (m).
+    pub wall: f64,
+    /// Top centre of the hole in the robot base frame (m); the task frame's origin.
+    pub position: [f64; 3],
+}
+
+/// Simulation rates and contact parameters.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Control ticks per second (Hz).
+    pub control_hz: f64,
+    /// Physics steps per control tick (timestep = 1 / (control_hz · substeps)).
+    pub substeps: usize,
+    /// Control ticks per learning step (60 Hz / 3 = 20 Hz learning).
+    pub ticks_per_step: usize,
+    /// Sliding friction coefficient of peg and hole.
+    pub friction: f64,
+    /// Ratio of frictional to normal constraint impedance (elliptic cones).
+    pub impratio: f64,
+    /// Contact solref (time constant s, damping ratio).
+    pub solref: [f64; 2],
+    /// Contact solimp (dmin, dmax, width m).
+    pub solimp: [f64; 3],
+}
+
+impl PhysicsConfig {
+    pub fn timestep(&self) -> f64 {
+        1.0 / (self.control_hz * self.substeps as f64)
+    }
+    pub fn tick(&self) -> f64 {
+        1.0 / self.control_hz
+    }
+}
+
+/// The hybrid motion/force controller's action mapping (paper eq. 1–2).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// Largest displacement of x̂_a from x_m per learning step, per task axis (m).
+    pub delta: [f64; 3],
+    /// Range of the motion gain Kp_x (dimensionless: m of command per m of error).
+    pub kp_x: [f64; 2],
+    /// Range of the force gain Kp_f (m of command per N of force error).
+    pub kp_f: [f64; 2],
+    /// Anti-windup bound on |∫F_e dt| (N·s).
+    pub integral_limit: f64,
+    /// Weight of the newest sample in the force filter, per control tick (0, 1].
+    pub force_filter: f64,
+    /// Force goal F_g along the task z axis (N); 0 = no net push.
+    pub force_goal: f64,
+}
+
+/// Reward terms (paper eq. 3–4) and episode limits.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Weight of the distance to the goal point (1/m).
+    pub alpha_position: f64,
+    /// Weight of the force error (1/N).
+    pub alpha_force: f64,
+    pub success_bonus: f64,
+    pub collision_penalty: f64,
+    pub timeout_penalty: f64,
+    /// Learning steps per episode before truncation.
+    pub max_steps: usize,
+    /// |F_m| above this is a collision (N).
+    pub force_limit: f64,
+    /// Success: peg tip at least this far below the hole's top face (m).
+    pub success_depth: f64,
+}
+
+/// Episode starts.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StartConfig {
+    /// Range of the peg tip's start height above the hole's top face (m).
+    pub height: [f64; 2],
+    /// Largest start offset from the hole axis, per horizontal axis (m).
+    pub off_axis: f64,
+    /// Radius of the disk the hole-position error is drawn from (m).
+    pub goal_error_radius: f64,
+}
+
+/// Scales that bring observations to about unit range.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationConfig {
+    /// Coarse position-error scale (m).
+    pub position: f64,
+    /// Fine position-error scale (m), squashed by tanh.
+    pub position_fine: f64,
+    /// Velocity scale (m/s).
+    pub velocity: f64,
+    /// Force scale (N).
+    pub force: f64,
+    /// Torque scale (N·m).
+    pub torque: f64,
+}
+
+/// The whole task (`configs/task.toml`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    pub peg: PegConfig,
+    pub hole: HoleConfig,
+    pub physics: PhysicsConfig,
+    pub controller: ControllerConfig,
+    pub reward: RewardConfig,
+    pub start: StartConfig,
+    pub observation: ObservationConfig,
+}
+
+impl TaskConfig {
+    pub fn default_path() -> PathBuf {
+        project_root().join("configs/task.toml")
+    }
+
+    pub fn load(path: &Path) -> Result<Self> {
+        let cfg: TaskConfig = parse(path)?;
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let path = Path::new("<string>");
+        let cfg: TaskConfig = toml::from_str(text).map_err(|e| Error::Config {
+            path: path.to_path_buf(),
+            message: e.message().to_string(),
+        })?;
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let pos = |v: f64, name: &str| {
+            check(v.is_finite() && v > 0.0, path, || format!("{name} = {v} must be positive"))
+        };
+        pos(self.peg.diameter, "peg.diameter")?;
+        pos(self.peg.length, "peg.length")?;
+        pos(self.peg.mass, "peg.mass")?;
+        pos(self.hole.clearance, "hole.clearance")?;
+        pos(self.hole.depth, "hole.depth")?;
+        pos(self.hole.wall, "hole.wall")?;
+        check(self.hole.sides >= 8, path, || {
+            format!("hole.sides = {} must be at least 8", self.hole.sides)
+        })?;
+        check(self.hole.position.iter().all(|v| v.is_finite()), path, || {
+            "hole.position must be finite".into()
+        })?;
+        pos(self.physics.control_hz, "physics.control_hz")?;
+        check(self.physics.substeps >= 1, path, || "physics.substeps must be ≥ 1".into())?;
+        check(self.physics.ticks_per_step >= 1, path, || {
+            "physics.ticks_per_step must be ≥ 1".into()
+        })?;
+        check(self.physics.friction >= 0.0, path, || "physics.friction must be ≥ 0".into())?;
+        pos(self.physics.impratio, "physics.impratio")?;
+        pos(self.physics.solref[0], "physics.solref[0]")?;
+        for (i, &d) in self.controller.delta.iter().enumerate() {
+            pos(d, &format!("controller.delta[{i}]"))?;
+        }
+        for (name, r) in [("controller.kp_x", self.controller.kp_x), ("controller.kp_f", self.controller.kp_f)] {
+            check(r[0] >= 0.0 && r[1] >= r[0], path, || {
+                format!("{name} = {r:?} must be a range [lo, hi] with 0 ≤ lo ≤ hi")
+            })?;
+        }
+        check(self.controller.integral_limit >= 0.0, path, || {
+            "controller.integral_limit must be ≥ 0".into()
+        })?;
+        check(self.controller.force_filter > 0.0 && self.controller.force_filter <= 1.0, path, || {
+            format!("controller.force_filter = {} must be in (0, 1]", self.controller.force_filter)
+        })?;
+        check(self.reward.max_steps >= 1, path, || "reward.max_steps must be ≥ 1".into())?;
+        pos(self.reward.force_limit, "reward.force_limit")?;
+        pos(self.reward.success_depth, "reward.success_depth")?;
+        check(self.reward.success_depth < self.hole.depth, path, || {
+            "reward.success_depth must be less than hole.depth".into()
+        })?;
+        check(self.start.height[0] > 0.0 && self.start.height[1] >= self.start.height[0], path, || {
+            format!("start.height = {:?} must be a positive range", self.start.height)
+        })?;
+        check(self.start.off_axis >= 0.0, path, || "start.off_axis must be ≥ 0".into())?;
+        check(self.start.goal_error_radius >= 0.0, path, || {
+            "start.goal_error_radius must be ≥ 0".into()
+        })?;
+        pos(self.observation.position, "observation.position")?;
+        pos(self.observation.position_fine, "observation.position_fine")?;
+        pos(self.observation.velocity, "observation.velocity")?;
+        pos(self.observation.force, "observation.force")?;
+        pos(self.observation.torque, "observation.torque")?;
+        Ok(())
+    }
+
+    /// Radius of the hole (m).
+    pub fn hole_radius(&self) -> f64 {
+        0.5 * (self.peg.diameter + self.hole.clearance)
+    }
+}
+
+/// One fixed evaluation start, in the task frame.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeStart {
+    /// Peg tip start position (m), task frame (origin at the hole's top centre).
+    pub tip: [f64; 3],
+    /// Hole-position error (m): the goal given to controller and policy is the true hole
+    /// centre plus this horizontal offset.
+    pub goal_error: [f64; 2],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EvalStartsFile {
+    start: Vec<EpisodeStart>,
+}
+
+/// The fixed evaluation starts (`configs/eval_starts.toml`), the same for every scenario.
+pub fn load_eval_starts(path: &Path) -> Result<Vec<EpisodeStart>> {
+    let file: EvalStartsFile = parse(path)?;
+    check(!file.start.is_empty(), path, || "no [[start]] entries".into())?;
+    for (i, s) in file.start.iter().enumerate() {
+        check(
+            s.tip.iter().chain(s.goal_error.iter()).all(|v| v.is_finite()) && s.tip[2] > 0.0,
+            path,
+            || format!("start {i}: tip must be finite and above the hole"),
+        )?;
+    }
+    Ok(file.start)
+}
+
+pub fn default_eval_starts_path() -> PathBuf {
+    project_root().join("configs/eval_starts.toml")
+}

@@ -1,0 +1,395 @@
+//! The peg-in-hole environment: one learning step = `ticks_per_step` control ticks of the
+//! hybrid controller, each followed by damped-least-squares IK and `substeps` physics steps.
+//!
+//! Built from `physics.rs` (MuJoCo), `controller.rs`, `ik.rs` and `task.rs` (pure rules).
+//! Implements [`crate::Environment`], so the learner never sees MuJoCo.
+
+use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
+use rand::rngs::StdRng;
+
+use crate::config::{EpisodeStart, RobotProfile, TaskConfig};
+use crate::env::{Environment, Outcome, Step};
+use crate::error::{Error, Result};
+use crate::sim::controller::{ACTION_SIZE, ActionMap, HybridController, Measurement, Setpoint};
+use crate::sim::ik::{clamp_to_limits, dls_step, orientation_error};
+use crate::sim::physics::Physics;
+use crate::sim::scene::hole_in_world;
+use crate::sim::task::{self, OBSERVATION_SIZE, ObservationInput};
+
+/// Height of the ready posture's tip above the hole (m).
+const READY_HEIGHT: f64 = 0.035;
+/// IK placement at reset: iterations and tolerance (m).
+const PLACE_ITERATIONS: usize = 200;
+const PLACE_TOLERANCE: f64 = 2e-5;
+/// Free-space settling before the F/T sensor is tared (control ticks).
+const SETTLE_TICKS: usize = 6;
+
+/// What one episode has seen so far, for reports.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EpisodeStats {
+    pub steps: usize,
+    /// Largest tick-averaged |F_m| (N).
+    pub peak_force: f64,
+}
+
+pub struct PegInHoleEnv {
+    task: TaskConfig,
+    profile: RobotProfile,
+    physics: Physics,
+    hole_world: Vector3<f64>,
+    desired_rotation: Matrix3<f64>,
+    ready_q: Vec<f64>,
+    action_map: ActionMap,
+    controller: HybridController,
+    eval_starts: Vec<EpisodeStart>,
+    // Episode state.
+    goal_given: Vector3<f64>,
+    setpoint: Setpoint,
+    last_action: [f32; ACTION_SIZE],
+    force_tare: Vector3<f64>,
+    torque_tare: Vector3<f64>,
+    force: Vector3<f64>,
+    torque: Vector3<f64>,
+    stats: EpisodeStats,
+    done: bool,
+}
+
+impl PegInHoleEnv {
+    pub fn new(profile: RobotProfile, task: TaskConfig, eval_starts: Vec<EpisodeStart>) -> Result<Self> {
+        let mut physics = Physics::new(&profile, &task)?;
+        let hole_world = Vector3::from(hole_in_world(&profile, &task));
+        physics.reset_to(&profile.home);
+        let home_tip = physics.tip_position();
+        let home_rotation = physics.peg_rotation();
+        if home_rotation[(2, 2)] > -0.99 {
+            return Err(Error::Model {
+                path: profile.model.clone(),
+                message: "at home the flange z axis must point down (the peg hangs vertically)".into(),
+            });
+        }
+        // Keep the home orientation, turned about the base axis toward the hole.
+        let base = Vector3::from(profile.mount_pos);
+        let phi = |p: &Vector3<f64>| (p.y - base.y).atan2(p.x - base.x);
+        let yaw = phi(&hole_world) - phi(&home_tip);
+        let desired_rotation = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner() * home_rotation;
+        let action_map = ActionMap::new(&task.controller);
+        let controller = HybridController::new(&task.controller);
+        let mut env = Self {
+            goal_given: task::true_goal(&task),
+            setpoint: Setpoint { target: Vector3::zeros(), kp_x: Vector3::zeros(), kp_f: Vector3::zeros() },
+            task,
+            physics,
+            hole_world,
+            desired_rotation,
+            ready_q: profile.home.clone(),
+            profile,
+            action_map,
+            controller,
+            eval_starts,
+            last_action: [0.0; ACTION_SIZE],
+            force_tare: Vector3::zeros(),
+            torque_tare: Vector3::zeros(),
+            force: Vector3::zeros(),
+            torque: Vector3::zeros(),
+            stats: EpisodeStats::default(),
+            done: true,
+        };
+        env.ready_q = env.move_home_to_ready(home_tip)?;
+        Ok(env)
+    }
+
+    /// Load a robot by name with the task at `task_path` and the default evaluation starts.
+    pub fn by_name(robot: &str, task: TaskConfig) -> Result<Self> {
+        let profile = RobotProfile::by_name(robot)?;
+        let starts = crate::config::load_eval_starts(&crate::config::default_eval_starts_path())?;
+        Self::new(profile, task, starts)
+    }
+
+    pub fn task(&self) -> &TaskConfig {
+        &self.task
+    }
+
+    pub fn profile(&self) -> &RobotProfile {
+        &self.profile
+    }
+
+    pub fn physics(&self) -> &Physics {
+        &self.physics
+    }
+
+    pub fn stats(&self) -> EpisodeStats {
+        self.stats
+    }
+
+    pub fn hole_world(&self) -> Vector3<f64> {
+        self.hole_world
+    }
+
+    /// Peg tip in the task frame (m).
+    pub fn tip(&self) -> Vector3<f64> {
+        self.physics.tip_position() - self.hole_world
+    }
+
+    /// Tared, filtered force the peg applies to its surroundings (N), task frame.
+    pub fn force(&self) -> Vector3<f64> {
+        self.force
+    }
+
+    /// The goal given to controller and policy this episode (task frame).
+    pub fn given_goal(&self) -> Vector3<f64> {
+        self.goal_given
+    }
+
+    /// Iterate DLS IK on the arm's own state until the tip is at `target` (world) with the
+    /// desired orientation. Moves the arm kinematically (no dynamics).
+    fn place(&mut self, target: &Vector3<f64>, iterations: usize) -> f64 {
+        let mut q = self.physics.joint_positions();
+        let mut err = f64::INFINITY;
+        for _ in 0..iterations {
+            self.physics.set_joint_positions(&q);
+            let e = self.pose_error(target);
+            err = e.fixed_rows::<3>(0).norm() + 0.05 * e.fixed_rows::<3>(3).norm();
+            if err < PLACE_TOLERANCE {
+                break;
+            }
+            let jac = self.physics.tip_jacobian();
+            let dq = dls_step(&jac, &e, self.profile.ik_damping, &q, &self.profile.home, self.profile.nullspace_gain);
+            for (v, d) in q.iter_mut().zip(dq.iter()) {
+                *v += d.clamp(-0.2, 0.2);
+            }
+            clamp_to_limits(&mut q, self.physics.joint_range());
+        }
+        self.physics.set_joint_positions(&q);
+        err
+    }
+
+    fn pose_error(&self, target_world: &Vector3<f64>) -> Vector6<f64> {
+        let p = target_world - self.physics.tip_position();
+        let r = orientation_error(&self.physics.peg_rotation(), &self.desired_rotation);
+        Vector6::new(p.x, p.y, p.z, r.x, r.y, r.z)
+    }
+
+    /// From home to the ready posture above the hole along a path in cylindrical coordinates
+    /// about the base axis, so the IK keeps its branch.
+    fn move_home_to_ready(&mut self, home_tip: Vector3<f64>) -> Result<Vec<f64>> {
+        let base = Vector3::from(self.profile.mount_pos);
+        let ready = self.hole_world + Vector3::new(0.0, 0.0, READY_HEIGHT);
+        let cyl = |p: &Vector3<f64>| {
+            let d = p - base;
+            (d.xy().norm(), d.y.atan2(d.x), d.z)
+        };
+        let (r0, mut a0, z0) = cyl(&home_tip);
+        let (r1, a1, z1) = cyl(&ready);
+        let home_rotation = self.physics.peg_rotation();
+        let final_rotation = self.desired_rotation;
+        let mut da = a1 - a0;
+        if da > std::f64::consts::PI {
+            a0 += std::f64::consts::TAU;
+            da -= std::f64::consts::TAU;
+        } else if da < -std::f64::consts::PI {
+            a0 -= std::f64::consts::TAU;
+            da += std::f64::consts::TAU;
+        }
+        const WAYPOINTS: usize = 60;
+        for k in 1..=WAYPOINTS {
+            let t = k as f64 / WAYPOINTS as f64;
+            let (r, a, z) = (r0 + t * (r1 - r0), a0 + t * da, z0 + t * (z1 - z0));
+            let p = base + Vector3::new(r * a.cos(), r * a.sin(), z);
+            self.desired_rotation =
+                Rotation3::from_axis_angle(&Vector3::z_axis(), t * da).into_inner() * home_rotation;
+            self.place(&p, 20);
+        }
+        self.desired_rotation = final_rotation;
+        let err = self.place(&ready, PLACE_ITERATIONS);
+        if err > 1e-4 {
+            return Err(Error::Simulation(format!(
+                "{}: IK cannot reach the ready posture above the hole (error {:.1} mm)",
+                self.profile.name,
+                err * 1e3
+            )));
+        }
+        Ok(self.physics.joint_positions())
+    }
+
+    /// Tick-averaged raw F/T (world) over `substeps` physics steps, plus contact checks.
+    fn run_substeps(&mut self) -> (Vector3<f64>, Vector3<f64>, bool) {
+        let n = self.physics.substeps();
+        let mut f_sum = Vector3::zeros();
+        let mut t_sum = Vector3::zeros();
+        let mut robot_contact = false;
+        for _ in 0..n {
+            self.physics.step();
+            let (f, t) = self.physics.ft_world();
+            f_sum += f;
+            t_sum += t;
+            robot_contact |= self.physics.robot_in_contact();
+        }
+        (f_sum / n as f64, t_sum / n as f64, robot_contact)
+    }
+
+    /// Start an episode from `start` (task frame).
+    pub fn reset_to_start(&mut self, start: &EpisodeStart) -> Result<Vec<f32>> {
+        self.physics.reset_to(&self.ready_q);
+        let target = self.hole_world + Vector3::from(start.tip);
+        let err = self.place(&target, PLACE_ITERATIONS);
+        if err > 1e-4 {
+            return Err(Error::Simulation(format!(
+                "{}: IK cannot place the peg tip at {:?} (error {:.2} mm)",
+                self.profile.name,
+                start.tip,
+                err * 1e3
+            )));
+        }
+        let q = self.physics.joint_positions();
+        self.physics.set_targets(&q);
+        self.physics.update_kinematics();
+        // Settle in free space, then tare the sensor: the peg's weight reads zero.
+        let (mut f, mut t) = (Vector3::zeros(), Vector3::zeros());
+        for _ in 0..SETTLE_TICKS {
+            (f, t, _) = self.run_substeps();
+        }
+        self.force_tare = f;
+        self.torque_tare = t;
+        self.force = Vector3::zeros();
+        self.torque = Vector3::zeros();
+        self.controller.reset();
+        self.goal_given = task::given_goal(&self.task, start);
+        self.last_action = [0.0; ACTION_SIZE];
+        self.stats = EpisodeStats::default();
+        self.done = false;
+        self.physics.update_kinematics();
+        Ok(self.observe())
+    }
+
+    fn measure(&mut self) -> Measurement {
+        self.physics.update_kinematics();
+        let jac = self.physics.tip_jacobian();
+        Measurement {
+            position: self.tip(),
+            velocity: self.physics.tip_velocity(&jac),
+            force: self.force,
+        }
+    }
+
+    fn observe(&mut self) -> Vec<f32> {
+        let m = self.measure();
+        task::observation(
+            &self.task.observation,
+            &ObservationInput {
+                goal: self.goal_given,
+                position: m.position,
+                velocity: m.velocity,
+                force: m.force,
+                torque: self.torque,
+                last_action: &self.last_action,
+            },
+        )
+    }
+
+    /// One control tick: controller → IK → servo targets → physics. Returns (|F| of the
+    /// tick-averaged force, robot link in contact).
+    fn control_tick(&mut self) -> (f64, bool) {
+        let m = self.measure();
+        let dt = self.task.physics.tick();
+        let x_c = self.controller.command(&self.setpoint, &m, dt);
+        let jac = self.physics.tip_jacobian();
+        let e = self.pose_error(&(x_c + self.hole_world));
+        let q = self.physics.joint_positions();
+        let dq = dls_step(&jac, &e, self.profile.ik_damping, &q, &self.profile.home, self.profile.nullspace_gain);
+        let mut q_cmd: Vec<f64> = q.iter().zip(dq.iter()).map(|(a, b)| a + b).collect();
+        clamp_to_limits(&mut q_cmd, self.physics.joint_range());
+        self.physics.set_targets(&q_cmd);
+        let (f, t, contact) = self.run_substeps();
+        // The sensor gives the force the flange exerts on the peg; the force the peg applies
+        // to its surroundings is the change of it since the tare: pressing down on a surface,
+        // the flange pushes the peg down harder, so F_m,z < 0.
+        let f_m = f - self.force_tare;
+        let t_m = t - self.torque_tare;
+        let w = self.task.controller.force_filter;
+        self.force = w * f_m + (1.0 - w) * self.force;
+        self.torque = w * t_m + (1.0 - w) * self.torque;
+        (f_m.norm(), contact)
+    }
+}
+
+impl Environment for PegInHoleEnv {
+    fn observation_size(&self) -> usize {
+        OBSERVATION_SIZE
+    }
+
+    fn action_size(&self) -> usize {
+        ACTION_SIZE
+    }
+
+    fn reset(&mut self, rng: &mut StdRng) -> Result<Vec<f32>> {
+        let start = task::sample_start(&self.task.start, rng);
+        self.reset_to_start(&start)
+    }
+
+    fn eval_starts(&self) -> usize {
+        self.eval_starts.len()
+    }
+
+    fn reset_eval(&mut self, index: usize) -> Result<Vec<f32>> {
+        let start = *self.eval_starts.get(index).ok_or_else(|| {
+            Error::Invalid(format!("evaluation start {index} of {}", self.eval_starts.len()))
+        })?;
+        self.reset_to_start(&start)
+    }
+
+    fn step(&mut self, action: &[f32]) -> Step {
+        assert!(!self.done, "step() after the episode ended; call reset()");
+        let m = self.measure();
+        self.setpoint = self.action_map.setpoint(action, &m.position);
+        let mut peak: f64 = 0.0;
+        let mut contact = false;
+        for _ in 0..self.task.physics.ticks_per_step {
+            let (f, c) = self.control_tick();
+            peak = peak.max(f);
+            contact |= c;
+            if self.physics.unstable() {
+                break;
+            }
+        }
+        for (dst, &a) in self.last_action.iter_mut().zip(action) {
+            *dst = a.clamp(-1.0, 1.0);
+        }
+        self.stats.steps += 1;
+        self.stats.peak_force = self.stats.peak_force.max(peak);
+        let unstable = self.physics.unstable();
+        let observation = if unstable { vec![0.0; OBSERVATION_SIZE] } else { self.observe() };
+        let tip = self.tip();
+        let cfg = &self.task.reward;
+        let force_error = Vector3::new(0.0, 0.0, self.task.controller.force_goal) - self.force;
+        let mut reward = task::dense_reward(cfg, &task::true_goal(&self.task), &tip, &force_error);
+        let outcome = if unstable {
+            Some(Outcome::Unstable)
+        } else if contact || peak > cfg.force_limit {
+            Some(Outcome::Collision)
+        } else if task::inserted(&self.task, &tip) {
+            Some(Outcome::Success)
+        } else if self.stats.steps >= cfg.max_steps {
+            Some(Outcome::Timeout)
+        } else {
+            None
+        };
+        reward += match outcome {
+            Some(Outcome::Success) => cfg.success_bonus,
+            Some(Outcome::Collision) | Some(Outcome::Unstable) => cfg.collision_penalty,
+            Some(Outcome::Timeout) => cfg.timeout_penalty,
+            None => 0.0,
+        };
+        if !reward.is_finite() {
+            reward = cfg.collision_penalty;
+        }
+        self.done = outcome.is_some();
+        Step {
+            observation,
+            reward: reward as f32,
+            terminated: matches!(outcome, Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)),
+            truncated: outcome == Some(Outcome::Timeout),
+            outcome,
+            peak_force: peak as f32,
+        }
+    }
+}

@@ -1,0 +1,226 @@
+//! Builds the MJCF of one simulation: an arm's model file plus the task scene.
+//!
+//! Pure text composition, no MuJoCo: the arm's MJCF is kept as written, and three things are
+//! inserted: the peg (hanging from the flange site through the F/T site), the mounting frame
+//! of the robot base, and the scene (table, hole block, physics options, sensors). The hole is
+//! a polygon of convex boxes so MuJoCo's convex collision handles it exactly.
+
+use crate::config::{RobotProfile, TaskConfig};
+use crate::error::{Error, Result};
+
+/// Names of what the scene adds, looked up by `physics.rs`.
+pub const PEG_BODY: &str = "peg";
+pub const PEG_GEOM: &str = "peg";
+pub const PEG_TIP_SITE: &str = "peg_tip";
+pub const FT_SITE: &str = "ft";
+pub const FT_FORCE_SENSOR: &str = "ft_force";
+pub const FT_TORQUE_SENSOR: &str = "ft_torque";
+/// Prefix of every geom of the hole block (walls, floor, top plates).
+pub const HOLE_GEOM_PREFIX: &str = "hole_";
+
+/// Hole top centre in the world frame (m): the robot mount applied to `hole.position`.
+pub fn hole_in_world(profile: &RobotProfile, task: &TaskConfig) -> [f64; 3] {
+    let [x, y, z] = task.hole.position;
+    let (s, c) = profile.mount_yaw.sin_cos();
+    let m = profile.mount_pos;
+    [m[0] + c * x - s * y, m[1] + s * x + c * y, m[2] + z]
+}
+
+fn model_error(profile: &RobotProfile, message: String) -> Error {
+    Error::Model {
+        path: profile.model.clone(),
+        message,
+    }
+}
+
+/// Byte index just past the element that starts at `start` (`<tag .../>` or `<tag>…</tag>`).
+fn element_end(xml: &str, start: usize, tag: &str) -> Option<usize> {
+    let open_end = start + xml[start..].find('>')?;
+    if xml[..open_end].ends_with('/') {
+        return Some(open_end + 1);
+    }
+    let close = format!("</{tag}>");
+    let close_at = open_end + xml[open_end..].find(&close)?;
+    Some(close_at + close.len())
+}
+
+fn find_unique(xml: &str, needle: &str) -> std::result::Result<usize, String> {
+    let mut hits = xml.match_indices(needle);
+    match (hits.next(), hits.next()) {
+        (Some((i, _)), None) => Ok(i),
+        (None, _) => Err(format!("no `{needle}` found")),
+        (Some(_), Some(_)) => Err(format!("`{needle}` appears more than once")),
+    }
+}
+
+fn fmt3(v: [f64; 3]) -> String {
+    format!("{} {} {}", v[0], v[1], v[2])
+}
+
+fn peg_xml(task: &TaskConfig) -> String {
+    let p = &task.physics;
+    let r = 0.5 * task.peg.diameter;
+    let half = 0.5 * task.peg.length;
+    let m = task.peg.mass;
+    // Solid cylinder inertia about its centre.
+    let ixx = m * (3.0 * r * r + task.peg.length * task.peg.length) / 12.0;
+    let izz = 0.5 * m * r * r;
+    format!(
+        r#"
+<body name="{PEG_BODY}">
+  <inertial pos="0 0 {half}" mass="{m}" diaginertia="{ixx} {ixx} {izz}"/>
+  <site name="{FT_SITE}" size="0.004" rgba="0 1 0 1"/>
+  <geom name="{PEG_GEOM}" type="cylinder" size="{r} {half}" pos="0 0 {half}" contype="1" conaffinity="0"
+        condim="3" friction="{fr} 0.005 0.0001" solref="{sr0} {sr1}" solimp="{si0} {si1} {si2}" rgba="0.8 0.5 0.1 1"/>
+  <site name="{PEG_TIP_SITE}" pos="0 0 {len}" size="0.002" rgba="0 0 1 1"/>
+</body>"#,
+        len = task.peg.length,
+        fr = p.friction,
+        sr0 = p.solref[0],
+        sr1 = p.solref[1],
+        si0 = p.solimp[0],
+        si1 = p.solimp[1],
+        si2 = p.solimp[2],
+    )
+}
+
+/// The hole block: `sides` wall boxes whose inner faces are tangent to the hole's radius,
+/// a floor, and four top plates that extend the top face to a 0.2 m square, on a table.
+fn scene_xml(task: &TaskConfig, hole: [f64; 3]) -> String {
+    let p = &task.physics;
+    let contact = format!(
+        r#"contype="0" conaffinity="1" condim="3" friction="{} 0.005 0.0001" solref="{} {}" solimp="{} {} {}""#,
+        p.friction, p.solref[0], p.solref[1], p.solimp[0], p.solimp[1], p.solimp[2]
+    );
+    let n = task.hole.sides;
+    let r_in = task.hole_radius();
+    let wall = task.hole.wall;
+    let depth = task.hole.depth;
+    let r_out = r_in + wall;
+    // Each box as wide as the polygon's outer edge, so neighbours overlap and leave no gap.
+    let half_width = r_out * (std::f64::consts::PI / n as f64).tan();
+    let [hx, hy, hz] = hole;
+    let mut xml = String::new();
+    for i in 0..n {
+        let theta = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+        let rc = r_in + 0.5 * wall;
+        xml += &format!(
+            "  <geom name=\"{HOLE_GEOM_PREFIX}wall{i}\" type=\"box\" size=\"{} {half_width} {}\" pos=\"{} {} {}\" euler=\"0 0 {theta}\" {contact} rgba=\"0.3 0.4 0.6 1\"/>\n",
+            0.5 * wall,
+            0.5 * depth,
+            hx + rc * theta.cos(),
+            hy + rc * theta.sin(),
+            hz - 0.5 * depth,
+        );
+    }
+    let floor = 0.01;
+    xml += &format!(
+        "  <geom name=\"{HOLE_GEOM_PREFIX}floor\" type=\"box\" size=\"{r_out} {r_out} {}\" pos=\"{hx} {hy} {}\" {contact} rgba=\"0.3 0.4 0.6 1\"/>\n",
+        0.5 * floor,
+        hz - depth - 0.5 * floor,
+    );
+    // Top plates: a square frame whose inner edge lies inside the wall ring.
+    let inner = r_in + 0.5 * wall;
+    let outer = 0.1;
+    let half_len = 0.5 * (outer - inner);
+    let mid = inner + half_len;
+    let zc = hz - 0.5 * depth;
+    for (k, (dx, dy, sx, sy)) in [
+        (mid, 0.0, half_len, outer),
+        (-mid, 0.0, half_len, outer),
+        (0.0, mid, inner, half_len),
+        (0.0, -mid, inner, half_len),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        xml += &format!(
+            "  <geom name=\"{HOLE_GEOM_PREFIX}plate{k}\" type=\"box\" size=\"{sx} {sy} {}\" pos=\"{} {} {zc}\" {contact} rgba=\"0.3 0.4 0.6 1\"/>\n",
+            0.5 * depth,
+            hx + dx,
+            hy + dy,
+        );
+    }
+    let table_top = hz - depth - floor;
+    xml += &format!(
+        "  <geom name=\"table\" type=\"box\" size=\"0.15 0.15 0.02\" pos=\"{hx} {hy} {}\" {contact} rgba=\"0.6 0.5 0.4 1\"/>\n",
+        table_top - 0.02
+    );
+    xml
+}
+
+/// The full MJCF of `profile`'s arm in the task scene.
+pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Result<String> {
+    let err = |m: String| model_error(profile, m);
+    let mut xml = robot_xml.to_string();
+
+    // 1. The peg, right after the flange site (which sits at its body's origin).
+    let name_attr = format!("name=\"{}\"", profile.flange_site);
+    let sites: Vec<usize> = xml
+        .match_indices("<site")
+        .map(|(i, _)| i)
+        .filter(|&i| {
+            let open_end = xml[i..].find('>').map_or(xml.len(), |e| i + e);
+            xml[i..open_end].contains(&name_attr)
+        })
+        .collect();
+    let elem_start = match sites.as_slice() {
+        [one] => *one,
+        [] => return Err(err(format!("no <site {name_attr}> (the profile's flange_site)"))),
+        _ => return Err(err(format!("<site {name_attr}> appears more than once"))),
+    };
+    let site_end = element_end(&xml, elem_start, "site")
+        .ok_or_else(|| err("unterminated flange <site>".into()))?;
+    xml.insert_str(site_end, &peg_xml(task));
+
+    // 2. The mount frame around the arm, and the scene, inside <worldbody>.
+    let wb = find_unique(&xml, "<worldbody>").map_err(|m| err(format!("worldbody: {m}")))?;
+    let wb_open_end = wb + "<worldbody>".len();
+    let m = profile.mount_pos;
+    xml.insert_str(
+        wb_open_end,
+        &format!("\n<frame pos=\"{}\" euler=\"0 0 {}\">", fmt3(m), profile.mount_yaw),
+    );
+    let wb_close = find_unique(&xml, "</worldbody>").map_err(|m| err(format!("worldbody: {m}")))?;
+    let hole = hole_in_world(profile, task);
+    xml.insert_str(wb_close, &format!("</frame>\n{}", scene_xml(task, hole)));
+
+    // 3. Options and sensors, before </mujoco>.
+    let end = xml
+        .rfind("</mujoco>")
+        .ok_or_else(|| err("no closing </mujoco>".into()))?;
+    let options = format!(
+        r#"
+<option timestep="{ts}" integrator="implicitfast" cone="elliptic" impratio="{imp}"/>
+<sensor>
+  <force name="{FT_FORCE_SENSOR}" site="{FT_SITE}"/>
+  <torque name="{FT_TORQUE_SENSOR}" site="{FT_SITE}"/>
+</sensor>
+"#,
+        ts = task.physics.timestep(),
+        imp = task.physics.impratio,
+    );
+    xml.insert_str(end, &options);
+    Ok(xml)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn element_end_handles_self_closing_and_paired_tags() {
+        let xml = r#"<a><site name="s"/><site name="t">x</site></a>"#;
+        let s = xml.find("<site").unwrap();
+        assert_eq!(&xml[s..element_end(xml, s, "site").unwrap()], r#"<site name="s"/>"#);
+        let t = xml.rfind("<site").unwrap();
+        assert_eq!(&xml[t..element_end(xml, t, "site").unwrap()], r#"<site name="t">x</site>"#);
+    }
+
+    #[test]
+    fn find_unique_rejects_missing_and_repeated() {
+        assert!(find_unique("abc", "x").is_err());
+        assert!(find_unique("xax", "x").is_err());
+        assert_eq!(find_unique("abxc", "x"), Ok(2));
+    }
+}

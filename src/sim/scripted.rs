@@ -1,0 +1,181 @@
+//! Hand-written insertion policies in the same 9-D action space as the learned one: the
+//! baseline that learning must beat, and the proof that the task is solvable and stable.
+//!
+//! `SpiralSearch`: move above the given goal, descend slowly until contact, then press lightly
+//! while following an Archimedean spiral around the goal until the peg drops, then push in.
+//! `StraightDescent`: the same without the search (it succeeds only when the hole-position
+//! error is within the clearance).
+//! Both read only the observation (goal error and force), like the learned policy.
+
+use nalgebra::Vector3;
+
+use crate::config::TaskConfig;
+use crate::env::Policy;
+use crate::sim::controller::{ACTION_SIZE, ActionMap};
+use crate::sim::task::{force_from_observation, goal_error_from_observation};
+
+/// Script constants (SI units).
+#[derive(Debug, Clone)]
+pub struct ScriptParams {
+    /// Hover height above the top face before descending (m).
+    pub hover: f64,
+    /// Descent per learning step until contact (m).
+    pub descent: f64,
+    /// Contact detected when F_m,z drops below −this (N).
+    pub touch_force: f64,
+    /// Press force during the search (N).
+    pub press_force: f64,
+    /// Spiral pitch (m per turn) and path speed (m per learning step).
+    pub pitch: f64,
+    pub path_speed: f64,
+    /// Largest spiral radius before it restarts (m).
+    pub max_radius: f64,
+    /// The tip this far below the top face means the peg found the hole (m).
+    pub drop: f64,
+    /// Constant gains: Kp_x (m/m) and Kp_f (m/N).
+    pub kp_x: f64,
+    pub kp_f: f64,
+    /// Search at all (false = straight descent).
+    pub search: bool,
+}
+
+impl ScriptParams {
+    pub fn spiral() -> Self {
+        Self {
+            hover: 0.003,
+            descent: 0.0008,
+            touch_force: 1.5,
+            press_force: 4.0,
+            pitch: 0.0005,
+            path_speed: 0.0006,
+            max_radius: 0.0025,
+            drop: 0.00015,
+            kp_x: 0.3,
+            kp_f: 0.0002,
+            search: true,
+        }
+    }
+
+    pub fn straight() -> Self {
+        Self { search: false, ..Self::spiral() }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    Approach,
+    Descend,
+    Search { angle: f64 },
+    Insert,
+}
+
+/// The scripted policy.
+pub struct ScriptedPolicy {
+    params: ScriptParams,
+    delta: Vector3<f64>,
+    kp_x_range: [f64; 2],
+    kp_f_range: [f64; 2],
+    success_depth: f64,
+    obs_cfg: crate::config::ObservationConfig,
+    phase: Phase,
+    /// Search centre relative to the tip when contact was made.
+    centre: Vector3<f64>,
+}
+
+impl ScriptedPolicy {
+    pub fn new(task: &TaskConfig, params: ScriptParams) -> Self {
+        Self {
+            params,
+            delta: ActionMap::new(&task.controller).delta(),
+            kp_x_range: task.controller.kp_x,
+            kp_f_range: task.controller.kp_f,
+            success_depth: task.reward.success_depth,
+            obs_cfg: task.observation.clone(),
+            phase: Phase::Approach,
+            centre: Vector3::zeros(),
+        }
+    }
+
+    pub fn spiral(task: &TaskConfig) -> Self {
+        Self::new(task, ScriptParams::spiral())
+    }
+
+    pub fn straight(task: &TaskConfig) -> Self {
+        Self::new(task, ScriptParams::straight())
+    }
+
+    fn action(&self, displacement: Vector3<f64>, press: bool) -> Vec<f32> {
+        let mut a = vec![0.0f32; ACTION_SIZE];
+        for i in 0..3 {
+            a[i] = (displacement[i] / self.delta[i]).clamp(-1.0, 1.0) as f32;
+        }
+        let kx = ActionMap::action_for_gain(self.params.kp_x, self.kp_x_range);
+        let kf = ActionMap::action_for_gain(self.params.kp_f, self.kp_f_range);
+        for i in 3..6 {
+            a[i] = kx;
+        }
+        for i in 6..9 {
+            a[i] = kf;
+        }
+        if press {
+            // Steady press: x̂_z sits below the tip by Kp_f·F, which the force term cancels at
+            // F = press_force.
+            a[2] = (-(self.params.kp_f * self.params.press_force) / self.delta[2]).clamp(-1.0, 1.0) as f32;
+        }
+        a
+    }
+}
+
+impl Policy for ScriptedPolicy {
+    fn begin_episode(&mut self) {
+        self.phase = Phase::Approach;
+        self.centre = Vector3::zeros();
+    }
+
+    fn act(&mut self, obs: &[f32]) -> Vec<f32> {
+        let p = &self.params;
+        // Goal error e = x_g − x_m; x_g sits at the success depth below the top face.
+        let e = goal_error_from_observation(&self.obs_cfg, obs);
+        let height = -self.success_depth - e.z; // tip above the top face
+        let force = force_from_observation(&self.obs_cfg, obs);
+        if height < -p.drop {
+            self.phase = Phase::Insert;
+        }
+        match self.phase {
+            Phase::Approach => {
+                let d = Vector3::new(e.x, e.y, p.hover - height);
+                if e.xy().norm() < 3e-4 && (p.hover - height).abs() < 5e-4 {
+                    self.phase = Phase::Descend;
+                }
+                self.action(d, false)
+            }
+            Phase::Descend => {
+                if force.z < -p.touch_force && p.search {
+                    self.phase = Phase::Search { angle: 0.0 };
+                    self.centre = Vector3::new(e.x, e.y, 0.0);
+                    return self.action(Vector3::new(e.x, e.y, 0.0), true);
+                }
+                if force.z < -p.touch_force {
+                    return self.action(Vector3::new(e.x, e.y, 0.0), true);
+                }
+                self.action(Vector3::new(e.x, e.y, -p.descent), false)
+            }
+            Phase::Search { angle } => {
+                // Archimedean spiral r = pitch·θ/2π around the goal, constant path speed.
+                let r = p.pitch * angle / std::f64::consts::TAU;
+                let step = p.path_speed / r.max(p.pitch);
+                let mut next = angle + step;
+                if p.pitch * next / std::f64::consts::TAU > p.max_radius {
+                    next = 0.0;
+                }
+                self.phase = Phase::Search { angle: next };
+                let rn = p.pitch * next / std::f64::consts::TAU;
+                let point = Vector3::new(rn * next.cos(), rn * next.sin(), 0.0);
+                // Goal-relative point → displacement from the tip.
+                let d = Vector3::new(e.x + point.x, e.y + point.y, 0.0);
+                self.action(d, true)
+            }
+            Phase::Insert => self.action(Vector3::new(0.0, 0.0, -1.0), false),
+        }
+    }
+}

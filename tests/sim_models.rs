@@ -1,0 +1,56 @@
+//! The MJCF models against their official DH tables, and the scene they are placed in.
+
+use nalgebra::Vector3;
+use pegrl::config::{RobotProfile, TaskConfig};
+use pegrl::sim::physics::Physics;
+use rand::{Rng, SeedableRng, rngs::StdRng};
+
+pub fn task() -> TaskConfig {
+    TaskConfig::load(&TaskConfig::default_path()).unwrap()
+}
+
+/// Flange pose of the simulated arm vs the DH table, at many random configurations: the base
+/// transform is identity (mount at the origin, yaw 0), the tip offset is the peg length.
+fn check_fk_against_dh(robot: &str) {
+    let profile = RobotProfile::by_name(robot).unwrap();
+    let task = task();
+    let mut physics = Physics::new(&profile, &task).unwrap();
+    let mut rng = StdRng::seed_from_u64(7);
+    let ranges: Vec<[f64; 2]> = physics.joint_range().to_vec();
+    let mut worst = 0.0f64;
+    for _ in 0..200 {
+        let q: Vec<f64> = ranges.iter().map(|r| rng.gen_range(r[0]..r[1])).collect();
+        physics.set_joint_positions(&q);
+        let dh = profile.dh.forward(&q);
+        // The tip site sits `peg.length` along the flange z axis.
+        let dh_tip = dh * nalgebra::Point3::new(0.0, 0.0, task.peg.length);
+        let tip = physics.tip_position();
+        let err_pos = (tip - dh_tip.coords).norm();
+        let err_rot = (physics.peg_rotation() - dh.rotation.to_rotation_matrix().into_inner()).norm();
+        worst = worst.max(err_pos);
+        assert!(err_pos < 1e-3, "{robot} q={q:?}: tip off by {err_pos} m");
+        assert!(err_rot < 1e-6, "{robot} q={q:?}: orientation off by {err_rot}");
+    }
+    eprintln!("{robot}: worst FK error {worst:.2e} m over 200 configurations");
+}
+
+#[test]
+fn ur5e_forward_kinematics_matches_dh_table() {
+    check_fk_against_dh("ur5e");
+}
+
+#[test]
+fn panda_forward_kinematics_matches_dh_table() {
+    check_fk_against_dh("panda");
+}
+
+#[test]
+fn home_poses() {
+    for robot in ["ur5e", "panda"] {
+        let profile = RobotProfile::by_name(robot).unwrap();
+        let mut physics = Physics::new(&profile, &task()).unwrap();
+        physics.set_joint_positions(&profile.home);
+        eprintln!("{robot} home tip {:?} rot {:?}", physics.tip_position(), physics.peg_rotation());
+        let _ = Vector3::<f64>::zeros();
+    }
+}
