@@ -1,22 +1,23 @@
 use pegrl::config::TaskConfig;
 use pegrl::sim::PegInHoleEnv;
-use pegrl::Environment;
+use pegrl::sim::scripted::ScriptedPolicy;
+use pegrl::{Environment, Policy};
 
 #[test]
 fn probe2() {
     let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
-    for robot in ["ur5e", "panda"] {
-        let mut env = PegInHoleEnv::by_name(robot, task.clone()).unwrap();
-        env.reset_eval(0).unwrap();
-        eprintln!("{robot} start tip {:.4?}", env.tip().as_slice());
-        for k in 0..12 {
-            let mut a = [0.0f32; 9];
-            if k >= 4 { a[0] = 1.0; }
-            for i in 3..6 { a[i] = -0.4; }
-            let s = env.step(&a);
-            let r = env.physics().peg_rotation();
-            eprintln!("{robot} k{k} tip {:.4?} zaxis {:.3?} F {:.2?} out {:?}", env.tip().as_slice(), [r[(0,2)], r[(1,2)], r[(2,2)]], env.force().as_slice(), s.outcome);
-            if s.outcome.is_some() { break; }
-        }
+    let robot = std::env::var("ROBOT").unwrap_or("panda".into());
+    let ep: usize = std::env::var("EP").map(|s| s.parse().unwrap()).unwrap_or(0);
+    let mut env = PegInHoleEnv::by_name(&robot, task.clone()).unwrap();
+    let mut pol = ScriptedPolicy::spiral(&task);
+    let mut obs = env.reset_eval(ep).unwrap();
+    pol.begin_episode();
+    eprintln!("goal {:.5?}", env.given_goal().as_slice());
+    loop {
+        let a = pol.act(&obs);
+        let s = env.step(&a);
+        eprintln!("{robot} k{} tip {:.5?} F {:.2?} a {:.2?} peak {:.1} ncon {}", env.stats().steps, env.tip().as_slice(), env.force().as_slice(), &a[..3], s.peak_force, env.physics().contacts());
+        obs = s.observation;
+        if s.outcome.is_some() { eprintln!("{:?}", s.outcome); break; }
     }
 }

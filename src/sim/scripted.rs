@@ -19,12 +19,16 @@ use crate::sim::task::{force_from_observation, goal_error_from_observation};
 pub struct ScriptParams {
     /// Hover height above the top face before descending (m).
     pub hover: f64,
-    /// Descent per learning step until contact (m).
+    /// Descent per learning step until contact (m), and within `slow_zone` of the surface.
     pub descent: f64,
+    pub slow_descent: f64,
+    pub slow_zone: f64,
     /// Contact detected when F_m,z drops below −this (N).
     pub touch_force: f64,
-    /// Press force during the search (N).
+    /// Press force during the search (N), held by moving the height target by `press_gain`
+    /// metres per newton of force error per learning step.
     pub press_force: f64,
+    pub press_gain: f64,
     /// Spiral pitch (m per turn) and path speed (m per learning step).
     pub pitch: f64,
     pub path_speed: f64,
@@ -32,6 +36,9 @@ pub struct ScriptParams {
     pub max_radius: f64,
     /// The tip this far below the top face means the peg found the hole (m).
     pub drop: f64,
+    /// While inserting, move sideways by this much per newton of lateral force, away from
+    /// the rim the peg leans on (m/N).
+    pub lateral_compliance: f64,
     /// Constant gains: Kp_x (m/m) and Kp_f (m/N).
     pub kp_x: f64,
     pub kp_f: f64,
@@ -43,15 +50,21 @@ impl ScriptParams {
     pub fn spiral() -> Self {
         Self {
             hover: 0.003,
-            descent: 0.0008,
-            touch_force: 1.5,
-            press_force: 4.0,
+            descent: 0.0015,
+            slow_descent: 0.0003,
+            slow_zone: 0.0015,
+            touch_force: 1.0,
+            press_force: 3.0,
+            press_gain: 1.5e-5,
             pitch: 0.0005,
             path_speed: 0.0006,
             max_radius: 0.0025,
-            drop: 0.00015,
+            drop: 0.00005,
+            lateral_compliance: 5e-5,
             kp_x: 0.3,
-            kp_f: 0.0002,
+            // Small enough that the force loop (gain ≈ servo stiffness × Kp_f, with a one-tick
+            // delay) stays stable on the stiffer Panda.
+            kp_f: 0.00005,
             search: true,
         }
     }
@@ -80,6 +93,8 @@ pub struct ScriptedPolicy {
     phase: Phase,
     /// Search centre relative to the tip when contact was made.
     centre: Vector3<f64>,
+    /// How far below the tip the height target sits while pressing (m).
+    press_offset: f64,
 }
 
 impl ScriptedPolicy {
@@ -93,6 +108,7 @@ impl ScriptedPolicy {
             obs_cfg: task.observation.clone(),
             phase: Phase::Approach,
             centre: Vector3::zeros(),
+            press_offset: 0.0,
         }
     }
 
@@ -104,7 +120,7 @@ impl ScriptedPolicy {
         Self::new(task, ScriptParams::straight())
     }
 
-    fn action(&self, displacement: Vector3<f64>, press: bool) -> Vec<f32> {
+    fn action(&mut self, displacement: Vector3<f64>, press: Option<f64>) -> Vec<f32> {
         let mut a = vec![0.0f32; ACTION_SIZE];
         for i in 0..3 {
             a[i] = (displacement[i] / self.delta[i]).clamp(-1.0, 1.0) as f32;
@@ -117,10 +133,11 @@ impl ScriptedPolicy {
         for i in 6..9 {
             a[i] = kf;
         }
-        if press {
-            // Steady press: x̂_z sits below the tip by Kp_f·F, which the force term cancels at
-            // F = press_force.
-            a[2] = (-(self.params.kp_f * self.params.press_force) / self.delta[2]).clamp(-1.0, 1.0) as f32;
+        if let Some(force_z) = press {
+            // Integral press: push deeper while the contact force is below the target.
+            let error = self.params.press_force + force_z;
+            self.press_offset = (self.press_offset + self.params.press_gain * error).clamp(0.0, self.delta[2]);
+            a[2] = (-self.press_offset / self.delta[2]) as f32;
         }
         a
     }
@@ -130,10 +147,11 @@ impl Policy for ScriptedPolicy {
     fn begin_episode(&mut self) {
         self.phase = Phase::Approach;
         self.centre = Vector3::zeros();
+        self.press_offset = 0.0;
     }
 
     fn act(&mut self, obs: &[f32]) -> Vec<f32> {
-        let p = &self.params;
+        let p = self.params.clone();
         // Goal error e = x_g − x_m; x_g sits at the success depth below the top face.
         let e = goal_error_from_observation(&self.obs_cfg, obs);
         let height = -self.success_depth - e.z; // tip above the top face
@@ -147,18 +165,18 @@ impl Policy for ScriptedPolicy {
                 if e.xy().norm() < 3e-4 && (p.hover - height).abs() < 5e-4 {
                     self.phase = Phase::Descend;
                 }
-                self.action(d, false)
+                self.action(d, None)
             }
             Phase::Descend => {
-                if force.z < -p.touch_force && p.search {
-                    self.phase = Phase::Search { angle: 0.0 };
-                    self.centre = Vector3::new(e.x, e.y, 0.0);
-                    return self.action(Vector3::new(e.x, e.y, 0.0), true);
-                }
                 if force.z < -p.touch_force {
-                    return self.action(Vector3::new(e.x, e.y, 0.0), true);
+                    if p.search {
+                        self.phase = Phase::Search { angle: 0.0 };
+                        self.centre = Vector3::new(e.x, e.y, 0.0);
+                    }
+                    return self.action(Vector3::new(e.x, e.y, 0.0), Some(force.z));
                 }
-                self.action(Vector3::new(e.x, e.y, -p.descent), false)
+                let rate = if height < p.slow_zone { p.slow_descent } else { p.descent };
+                self.action(Vector3::new(e.x, e.y, -rate), None)
             }
             Phase::Search { angle } => {
                 // Archimedean spiral r = pitch·θ/2π around the goal, constant path speed.
@@ -173,9 +191,12 @@ impl Policy for ScriptedPolicy {
                 let point = Vector3::new(rn * next.cos(), rn * next.sin(), 0.0);
                 // Goal-relative point → displacement from the tip.
                 let d = Vector3::new(e.x + point.x, e.y + point.y, 0.0);
-                self.action(d, true)
+                self.action(d, Some(force.z))
             }
-            Phase::Insert => self.action(Vector3::new(0.0, 0.0, -1.0), false),
+            Phase::Insert => {
+                let side = -p.lateral_compliance * force;
+                self.action(Vector3::new(side.x, side.y, -1.0), None)
+            }
         }
     }
 }
