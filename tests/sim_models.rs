@@ -1,6 +1,5 @@
 //! The MJCF models against their official DH tables, and the scene they are placed in.
 
-use nalgebra::Vector3;
 use pegrl::config::{RobotProfile, TaskConfig};
 use pegrl::sim::physics::Physics;
 use rand::{Rng, SeedableRng, rngs::StdRng};
@@ -45,12 +44,16 @@ fn panda_forward_kinematics_matches_dh_table() {
 }
 
 #[test]
-fn home_poses() {
+fn models_compile_and_hold_home_for_a_second_without_warnings() {
     for robot in ["ur5e", "panda"] {
         let profile = RobotProfile::by_name(robot).unwrap();
         let mut physics = Physics::new(&profile, &task()).unwrap();
-        physics.set_joint_positions(&profile.home);
-        eprintln!("{robot} home tip {:?} rot {:?}", physics.tip_position(), physics.peg_rotation());
-        let _ = Vector3::<f64>::zeros();
+        physics.reset_to(&profile.home);
+        let steps = (1.0 / physics.timestep()).round() as usize;
+        physics.bare_steps(steps);
+        assert!(!physics.unstable(), "{robot}: warnings or NaN after 1 s");
+        let q = physics.joint_positions();
+        let drift: f64 = q.iter().zip(&profile.home).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(drift < 1e-3, "{robot}: servos let home drift by {drift} rad");
     }
 }

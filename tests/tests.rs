@@ -1,5 +1,4 @@
 //! pegrl's integration tests: one binary, one module per concern.
 
+mod sim_env;
 mod sim_models;
-mod probe;
-mod probe2;

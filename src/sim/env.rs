@@ -117,6 +117,10 @@ impl PegInHoleEnv {
         &self.physics
     }
 
+    pub fn physics_mut(&mut self) -> &mut Physics {
+        &mut self.physics
+    }
+
     pub fn stats(&self) -> EpisodeStats {
         self.stats
     }
@@ -138,6 +142,16 @@ impl PegInHoleEnv {
     /// The goal given to controller and policy this episode (task frame).
     pub fn given_goal(&self) -> Vector3<f64> {
         self.goal_given
+    }
+
+    /// Kinematically place the peg tip at `target` (task frame) with the held orientation;
+    /// returns the remaining position error (m) and orientation error (rad).
+    pub fn place_tip(&mut self, target: &Vector3<f64>) -> (f64, f64) {
+        self.physics.reset_to(&self.ready_q);
+        let world = target + self.hole_world;
+        self.place(&world, PLACE_ITERATIONS);
+        let e = self.pose_error(&world);
+        (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm())
     }
 
     /// Iterate DLS IK on the arm's own state until the tip is at `target` (world) with the
@@ -339,6 +353,19 @@ impl Environment for PegInHoleEnv {
 
     fn step(&mut self, action: &[f32]) -> Step {
         assert!(!self.done, "step() after the episode ended; call reset()");
+        if action.len() != ACTION_SIZE || action.iter().any(|a| !a.is_finite()) {
+            // A diverged policy: end the episode as an unstable failure, do not simulate.
+            self.done = true;
+            self.stats.steps += 1;
+            return Step {
+                observation: vec![0.0; OBSERVATION_SIZE],
+                reward: self.task.reward.collision_penalty as f32,
+                terminated: true,
+                truncated: false,
+                outcome: Some(Outcome::Unstable),
+                peak_force: 0.0,
+            };
+        }
         let m = self.measure();
         self.setpoint = self.action_map.setpoint(action, &m.position);
         let mut peak: f64 = 0.0;

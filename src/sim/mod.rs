@@ -4,6 +4,7 @@
 pub mod kinematics;
 pub mod physics;
 pub mod scene;
+pub mod bench;
 pub mod controller;
 pub mod env;
 pub mod ik;

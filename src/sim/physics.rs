@@ -182,6 +182,13 @@ impl Physics {
         self.data.step();
     }
 
+    /// `n` bare physics steps with the current controls (benchmark reference).
+    pub fn bare_steps(&mut self, n: usize) {
+        for _ in 0..n {
+            self.data.step();
+        }
+    }
+
     /// Peg tip position in the world (m).
     pub fn tip_position(&self) -> Vector3<f64> {
         Vector3::from(self.data.site_xpos()[self.tip_site])
@@ -228,6 +235,20 @@ impl Physics {
         let t = Vector3::new(s[self.torque_adr], s[self.torque_adr + 1], s[self.torque_adr + 2]);
         let r = self.peg_rotation();
         (r * f, r * t)
+    }
+
+    /// The full integration state (positions, velocities, controls, warm start, time).
+    pub fn save_state(&self) -> Box<[f64]> {
+        self.data.state(MjtState::mjSTATE_INTEGRATION as u32)
+    }
+
+    /// Restore a state from [`Physics::save_state`] and recompute derived quantities.
+    pub fn restore_state(&mut self, state: &[f64]) -> Result<()> {
+        self.data
+            .set_state(state, MjtState::mjSTATE_INTEGRATION as u32)
+            .map_err(|e| Error::Simulation(format!("restore state: {e}")))?;
+        self.data.forward();
+        Ok(())
     }
 
     /// Whether any contact involves something other than the peg: a robot link touching the

@@ -1,0 +1,205 @@
+//! The peg-in-hole environment: placement, sensing, contact, scripted insertion, determinism
+//! and failure modes.
+
+use nalgebra::Vector3;
+use pegrl::config::{RobotProfile, TaskConfig, load_eval_starts, default_eval_starts_path};
+use pegrl::sim::PegInHoleEnv;
+use pegrl::sim::scripted::ScriptedPolicy;
+use pegrl::{Environment, Outcome, Policy};
+use rand::{Rng, SeedableRng, rngs::StdRng};
+
+use crate::sim_models::task;
+
+fn env(robot: &str) -> PegInHoleEnv {
+    PegInHoleEnv::by_name(robot, task()).unwrap()
+}
+
+/// Run `policy` from evaluation start `i`; returns (outcome, steps, peak force).
+fn run(env: &mut PegInHoleEnv, policy: &mut dyn Policy, i: usize) -> (Outcome, usize, f64) {
+    let mut obs = env.reset_eval(i).unwrap();
+    policy.begin_episode();
+    loop {
+        let step = env.step(&policy.act(&obs));
+        obs = step.observation;
+        if let Some(o) = step.outcome {
+            return (o, env.stats().steps, env.stats().peak_force);
+        }
+    }
+}
+
+/// Hold a fixed position target (task frame) for `steps` learning steps: mid motion gain,
+/// no force term (Kp_f = 0: pure position control).
+fn hold(env: &mut PegInHoleEnv, target: Vector3<f64>, steps: usize) -> Option<Outcome> {
+    let delta = Vector3::from(env.task().controller.delta);
+    for _ in 0..steps {
+        let e = target - env.tip();
+        let mut a = [0.0f32; 9];
+        for i in 0..3 {
+            a[i] = (e[i] / delta[i]).clamp(-1.0, 1.0) as f32;
+        }
+        for k in a.iter_mut().skip(6) {
+            *k = -1.0;
+        }
+        let s = env.step(&a);
+        if s.outcome.is_some() {
+            return s.outcome;
+        }
+    }
+    None
+}
+
+#[test]
+fn ik_reaches_targets_across_the_workspace_within_half_a_millimetre() {
+    for robot in ["ur5e", "panda"] {
+        let mut env = env(robot);
+        let mut rng = StdRng::seed_from_u64(3);
+        for _ in 0..50 {
+            let target = Vector3::new(
+                rng.gen_range(-0.06..0.06),
+                rng.gen_range(-0.06..0.06),
+                rng.gen_range(0.0..0.12),
+            );
+            let (pos, rot) = env.place_tip(&target);
+            assert!(pos < 5e-4, "{robot}: IK missed {target:?} by {:.3} mm", pos * 1e3);
+            assert!(rot < 1e-3, "{robot}: orientation off by {rot} rad at {target:?}");
+            let q = env.physics().joint_positions();
+            for (v, r) in q.iter().zip(env.physics().joint_range()) {
+                assert!(*v >= r[0] && *v <= r[1], "{robot}: joint limit violated");
+            }
+        }
+    }
+}
+
+#[test]
+fn hole_is_where_the_config_says() {
+    for robot in ["ur5e", "panda"] {
+        // Straight down onto the true hole axis: the peg enters and reaches the success depth.
+        let mut e = env(robot);
+        let start = pegrl::config::EpisodeStart { tip: [0.0, 0.0, 0.01], goal_error: [0.0, 0.0] };
+        e.reset_to_start(&start).unwrap();
+        let out = hold(&mut e, Vector3::new(0.0, 0.0, -0.025), 120);
+        assert_eq!(out, Some(Outcome::Success), "{robot}: no insertion on the hole axis");
+        // 3 mm off the axis the peg lands on the top face (z = 0 in the task frame).
+        let start = pegrl::config::EpisodeStart { tip: [0.003, 0.0, 0.01], goal_error: [0.0, 0.0] };
+        e.reset_to_start(&start).unwrap();
+        hold(&mut e, Vector3::new(0.003, 0.0, -0.001), 80);
+        let tip = e.tip();
+        assert!(tip.z.abs() < 5e-4, "{robot}: tip should rest on the top face, z = {}", tip.z);
+        assert!(e.force().z < -0.5, "{robot}: pressing down reads F_z < 0, got {}", e.force().z);
+    }
+    // Moving the hole in the config moves it in the simulation.
+    let mut moved = task();
+    moved.hole.position[0] += 0.01;
+    let mut e = PegInHoleEnv::by_name("ur5e", moved).unwrap();
+    assert!((e.hole_world().x - (task().hole.position[0] + 0.01)).abs() < 1e-12);
+    let start = pegrl::config::EpisodeStart { tip: [0.0, 0.0, 0.01], goal_error: [0.0, 0.0] };
+    e.reset_to_start(&start).unwrap();
+    assert_eq!(hold(&mut e, Vector3::new(0.0, 0.0, -0.025), 120), Some(Outcome::Success));
+}
+
+#[test]
+fn force_sensor_is_tared_in_free_space() {
+    for robot in ["ur5e", "panda"] {
+        let mut e = env(robot);
+        e.reset_eval(0).unwrap();
+        let s = e.step(&[0.0; 9]);
+        assert!(e.force().norm() < 0.1, "{robot}: free-space force {} N", e.force().norm());
+        assert!(s.outcome.is_none());
+    }
+}
+
+#[test]
+fn scripted_search_inserts_where_straight_descent_fails() {
+    let task = task();
+    for robot in ["ur5e", "panda"] {
+        let mut e = env(robot);
+        let mut spiral = ScriptedPolicy::spiral(&task);
+        let mut straight = ScriptedPolicy::straight(&task);
+        let (mut ok_spiral, mut ok_straight) = (0, 0);
+        for i in 0..12 {
+            let (o, _, peak) = run(&mut e, &mut spiral, i);
+            assert!(peak < task.reward.force_limit, "{robot}: spiral start {i} peak {peak} N");
+            ok_spiral += (o == Outcome::Success) as usize;
+            ok_straight += (run(&mut e, &mut straight, i).0 == Outcome::Success) as usize;
+        }
+        assert!(ok_spiral >= 11, "{robot}: spiral search inserted {ok_spiral}/12");
+        assert!(ok_straight <= 6, "{robot}: straight descent inserted {ok_straight}/12: the hole-position error is too small");
+    }
+}
+
+#[test]
+fn same_seed_gives_identical_trajectories() {
+    let trajectory = |seed: u64| {
+        let mut e = env("panda");
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut obs = e.reset(&mut rng).unwrap();
+        let mut all = obs.clone();
+        for _ in 0..40 {
+            let a: Vec<f32> = (0..9).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let s = e.step(&a);
+            all.extend(&s.observation);
+            all.push(s.reward);
+            let done = s.done();
+            obs = s.observation;
+            if done {
+                obs = e.reset(&mut rng).unwrap();
+            }
+        }
+        let _ = obs;
+        all
+    };
+    let a = trajectory(11);
+    let b = trajectory(11);
+    let c = trajectory(12);
+    assert_eq!(a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), b.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    assert_ne!(a, c);
+}
+
+#[test]
+fn observation_and_action_sizes_match_across_robots() {
+    let (u, p) = (env("ur5e"), env("panda"));
+    assert_eq!(u.observation_size(), p.observation_size());
+    assert_eq!(u.action_size(), 9);
+    assert_eq!(p.action_size(), 9);
+    assert_eq!(u.eval_starts(), 100);
+}
+
+#[test]
+fn non_finite_action_ends_the_episode_as_unstable() {
+    let mut e = env("ur5e");
+    e.reset_eval(0).unwrap();
+    let mut a = [0.0f32; 9];
+    a[0] = f32::NAN;
+    let s = e.step(&a);
+    assert_eq!(s.outcome, Some(Outcome::Unstable));
+    assert!(s.terminated);
+    // The environment stays usable.
+    assert!(e.reset_eval(1).is_ok());
+}
+
+#[test]
+fn bad_inputs_are_clear_errors() {
+    let err = PegInHoleEnv::by_name("kuka", task()).err().unwrap().to_string();
+    assert!(err.contains("unknown robot 'kuka'") && err.contains("ur5e"), "{err}");
+
+    let mut bad = task();
+    bad.hole.clearance = -0.001;
+    let err = bad.validate(std::path::Path::new("t.toml")).unwrap_err().to_string();
+    assert!(err.contains("hole.clearance"), "{err}");
+
+    let err = TaskConfig::from_toml_str("[peg]\ndiameter = 0.02").unwrap_err().to_string();
+    assert!(err.contains("invalid config"), "{err}");
+
+    let dir = std::env::temp_dir().join(format!("pegrl-bad-mjcf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut profile = RobotProfile::by_name("ur5e").unwrap();
+    let broken = dir.join("broken.xml");
+    std::fs::write(&broken, "<mujoco><worldbody><body name='a'><site name='flange'/></body></worldbody><oops></mujoco>").unwrap();
+    profile.model = broken;
+    let starts = load_eval_starts(&default_eval_starts_path()).unwrap();
+    let err = PegInHoleEnv::new(profile.clone(), task(), starts.clone()).err().unwrap().to_string();
+    assert!(err.starts_with("MuJoCo model"), "{err}");
+    profile.model = dir.join("missing.xml");
+    let err = PegInHoleEnv::new(profile, task(), starts).err().unwrap().to_string();
+    assert!(err.contains("missing.xml"), "{err}");
+}
