@@ -1,0 +1,37 @@
+# pegrl: the two commands of a fresh clone are `make run` and `make test`.
+CARGO ?= cargo
+BIN := target/release/pegrl
+export OPENBLAS_NUM_THREADS := 1
+
+.PHONY: setup build run test lint smoke bench study clean-mujoco
+
+# Fetch libmujoco 3.17.0 from the PyPI wheel into third_party/ (a no-op when present).
+setup:
+	@bash scripts/fetch-mujoco.sh
+
+build: setup
+	$(CARGO) build --release
+
+# Evaluate the shipped UR5e checkpoint on the 100 fixed starts, and the scripted baseline.
+run: build
+	$(BIN) eval --robot ur5e
+	$(BIN) eval --robot ur5e --policy scripted
+
+# All tests (release: several of them train or simulate), formatting and lints.
+test: setup
+	$(CARGO) test --release
+	$(CARGO) fmt --check
+	$(CARGO) clippy --release --all-targets -- -D warnings
+
+# End-to-end smoke training: train → checkpoint → eval → fine-tune on the other robot → eval.
+smoke: build
+	bash scripts/smoke.sh
+
+bench: build
+	$(BIN) bench
+
+study: build
+	$(BIN) study
+
+clean-mujoco:
+	rm -rf third_party/mujoco
