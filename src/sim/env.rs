@@ -134,6 +134,11 @@ impl PegInHoleEnv {
         self.physics.tip_position() - self.hole_world
     }
 
+    /// Tared, filtered moment about the peg tip (N·m), task frame.
+    pub fn torque(&self) -> Vector3<f64> {
+        self.torque
+    }
+
     /// Tared, filtered force the peg applies to its surroundings (N), task frame.
     pub fn force(&self) -> Vector3<f64> {
         self.force
@@ -318,7 +323,10 @@ impl PegInHoleEnv {
         // to its surroundings is the change of it since the tare: pressing down on a surface,
         // the flange pushes the peg down harder, so F_m,z < 0.
         let f_m = f - self.force_tare;
-        let t_m = t - self.torque_tare;
+        // Moment about the peg tip rather than the flange: a flat peg resting on the rim only
+        // on the side away from the hole reads a moment F_z × offset, pointing the way.
+        let lever = self.physics.tip_position() - self.physics.ft_position();
+        let t_m = (t - self.torque_tare) - lever.cross(&f_m);
         let w = self.task.controller.force_filter;
         self.force = w * f_m + (1.0 - w) * self.force;
         self.torque = w * t_m + (1.0 - w) * self.torque;

@@ -40,7 +40,9 @@ pub struct Physics {
     ft_site: usize,
     force_adr: usize,
     torque_adr: usize,
-    peg_geom: usize,
+    /// Body of the peg's geoms (cylinder and rounded edge).
+    peg_body: usize,
+    geom_body: Vec<usize>,
     substeps: usize,
     jacp: Vec<f64>,
     jacr: Vec<f64>,
@@ -89,7 +91,8 @@ impl Physics {
         let torque = id(&model, MjtObjBase::mjOBJ_SENSOR, scene::FT_TORQUE_SENSOR, "sensor", path)?;
         let force_adr = model.sensor_adr()[force] as usize;
         let torque_adr = model.sensor_adr()[torque] as usize;
-        let peg_geom = id(&model, MjtObjBase::mjOBJ_GEOM, scene::PEG_GEOM, "geom", path)?;
+        let peg_body = id(&model, MjtObjBase::mjOBJ_BODY, scene::PEG_BODY, "body", path)?;
+        let geom_body: Vec<usize> = model.geom_bodyid().iter().map(|&b| b as usize).collect();
         let nv = model.ffi().nv as usize;
         if model.ffi().nv as usize != profile.joints.len() {
             return Err(Error::Model {
@@ -112,7 +115,8 @@ impl Physics {
             ft_site,
             force_adr,
             torque_adr,
-            peg_geom,
+            peg_body,
+            geom_body,
             substeps: task.physics.substeps,
             jacp: vec![0.0; 3 * nv],
             jacr: vec![0.0; 3 * nv],
@@ -194,6 +198,11 @@ impl Physics {
         Vector3::from(self.data.site_xpos()[self.tip_site])
     }
 
+    /// F/T sensor site (flange) position in the world (m).
+    pub fn ft_position(&self) -> Vector3<f64> {
+        Vector3::from(self.data.site_xpos()[self.ft_site])
+    }
+
     /// Peg (flange) orientation in the world; its z axis is the peg axis, pointing to the tip.
     pub fn peg_rotation(&self) -> Matrix3<f64> {
         Matrix3::from_row_slice(&self.data.site_xmat()[self.ft_site])
@@ -255,8 +264,16 @@ impl Physics {
     /// scene (scene geoms never collide with each other, robot geoms never with the robot).
     pub fn robot_in_contact(&self) -> bool {
         self.data.contact().iter().any(|c| {
-            c.geom1 as usize != self.peg_geom && c.geom2 as usize != self.peg_geom
+            self.geom_body[c.geom1 as usize] != self.peg_body
+                && self.geom_body[c.geom2 as usize] != self.peg_body
         })
+    }
+
+    /// Contact points (world) and the normal force of each (N), for diagnostics.
+    pub fn contact_points(&self) -> Vec<([f64; 3], f64)> {
+        (0..self.data.contact().len())
+            .map(|i| (self.data.contact()[i].pos, self.data.contact_force(i)[0]))
+            .collect()
     }
 
     /// Number of contacts.

@@ -57,30 +57,49 @@ fn fmt3(v: [f64; 3]) -> String {
     format!("{} {} {}", v[0], v[1], v[2])
 }
 
+/// Radius of the rounded bottom edge of the peg (m): a 0.25 mm fillet.
+pub const PEG_EDGE_RADIUS: f64 = 0.00025;
+/// Number of spheres that model the rounded bottom edge.
+pub const PEG_EDGE_SPHERES: usize = 16;
+
+/// The peg: a cylinder whose bottom edge is rounded by a ring of small spheres. A flat
+/// cylinder resting on a flat face gets a single, arbitrarily placed contact from the convex
+/// collider; the ring gives one contact per sphere on the face, so the contact moment shows
+/// where the peg overhangs the hole. The cylinder stops at the spheres' centres, so its flat
+/// bottom never touches (the ring carries the load; the peg's centre is open).
 fn peg_xml(task: &TaskConfig) -> String {
     let p = &task.physics;
     let r = 0.5 * task.peg.diameter;
-    let half = 0.5 * task.peg.length;
+    let len = task.peg.length;
     let m = task.peg.mass;
+    let e = PEG_EDGE_RADIUS;
     // Solid cylinder inertia about its centre.
-    let ixx = m * (3.0 * r * r + task.peg.length * task.peg.length) / 12.0;
+    let ixx = m * (3.0 * r * r + len * len) / 12.0;
     let izz = 0.5 * m * r * r;
+    let contact = format!(
+        r#"contype="1" conaffinity="0" condim="3" friction="{} 0.005 0.0001" solref="{} {}" solimp="{} {} {}" rgba="0.8 0.5 0.1 1""#,
+        p.friction, p.solref[0], p.solref[1], p.solimp[0], p.solimp[1], p.solimp[2]
+    );
+    let body_half = 0.5 * (len - e);
+    let mut edge = String::new();
+    for k in 0..PEG_EDGE_SPHERES {
+        let a = std::f64::consts::TAU * k as f64 / PEG_EDGE_SPHERES as f64;
+        edge += &format!(
+            "  <geom name=\"{PEG_GEOM}_edge{k}\" type=\"sphere\" size=\"{e}\" pos=\"{} {} {}\" {contact}/>\n",
+            (r - e) * a.cos(),
+            (r - e) * a.sin(),
+            len - e
+        );
+    }
     format!(
         r#"
 <body name="{PEG_BODY}">
   <inertial pos="0 0 {half}" mass="{m}" diaginertia="{ixx} {ixx} {izz}"/>
   <site name="{FT_SITE}" size="0.004" rgba="0 1 0 1"/>
-  <geom name="{PEG_GEOM}" type="cylinder" size="{r} {half}" pos="0 0 {half}" contype="1" conaffinity="0"
-        condim="3" friction="{fr} 0.005 0.0001" solref="{sr0} {sr1}" solimp="{si0} {si1} {si2}" rgba="0.8 0.5 0.1 1"/>
-  <site name="{PEG_TIP_SITE}" pos="0 0 {len}" size="0.002" rgba="0 0 1 1"/>
+  <geom name="{PEG_GEOM}" type="cylinder" size="{r} {body_half}" pos="0 0 {body_half}" {contact}/>
+{edge}  <site name="{PEG_TIP_SITE}" pos="0 0 {len}" size="0.002" rgba="0 0 1 1"/>
 </body>"#,
-        len = task.peg.length,
-        fr = p.friction,
-        sr0 = p.solref[0],
-        sr1 = p.solref[1],
-        si0 = p.solimp[0],
-        si1 = p.solimp[1],
-        si2 = p.solimp[2],
+        half = 0.5 * len,
     )
 }
 
@@ -191,7 +210,9 @@ pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Re
         .ok_or_else(|| err("no closing </mujoco>".into()))?;
     let options = format!(
         r#"
-<option timestep="{ts}" integrator="implicitfast" cone="elliptic" impratio="{imp}"/>
+<option timestep="{ts}" integrator="implicitfast" cone="elliptic" impratio="{imp}">
+  <flag multiccd="enable"/>
+</option>
 <sensor>
   <force name="{FT_FORCE_SENSOR}" site="{FT_SITE}"/>
   <torque name="{FT_TORQUE_SENSOR}" site="{FT_SITE}"/>

@@ -36,6 +36,8 @@ pub struct ScriptParams {
     pub max_radius: f64,
     /// The tip this far below the top face means the peg found the hole (m).
     pub drop: f64,
+    /// Largest push while inserting (N).
+    pub insert_force: f64,
     /// While inserting, move sideways by this much per newton of lateral force, away from
     /// the rim the peg leans on (m/N).
     pub lateral_compliance: f64,
@@ -59,8 +61,9 @@ impl ScriptParams {
             pitch: 0.0005,
             path_speed: 0.0006,
             max_radius: 0.0025,
-            drop: 0.00005,
+            drop: 0.00015,
             lateral_compliance: 5e-5,
+            insert_force: 10.0,
             kp_x: 0.3,
             // Small enough that the force loop (gain ≈ servo stiffness × Kp_f, with a one-tick
             // delay) stays stable on the stiffer Panda.
@@ -194,8 +197,10 @@ impl Policy for ScriptedPolicy {
                 self.action(d, Some(force.z))
             }
             Phase::Insert => {
+                // Push in at full speed while free, slowing to a stop at `insert_force`.
                 let side = -p.lateral_compliance * force;
-                self.action(Vector3::new(side.x, side.y, -1.0), None)
+                let push = ((p.insert_force + force.z) / p.insert_force).clamp(-0.5, 1.0);
+                self.action(Vector3::new(side.x, side.y, -push * self.delta.z), None)
             }
         }
     }
