@@ -116,13 +116,14 @@ fn scripted_search_inserts_where_straight_descent_fails() {
         let mut spiral = ScriptedPolicy::spiral(&task);
         let mut straight = ScriptedPolicy::straight(&task);
         let (mut ok_spiral, mut ok_straight) = (0, 0);
-        for i in 0..12 {
+        for i in 0..20 {
             let (o, _, _) = run(&mut e, &mut spiral, i);
             ok_spiral += (o == Outcome::Success) as usize;
             ok_straight += (run(&mut e, &mut straight, i).0 == Outcome::Success) as usize;
         }
-        assert!(ok_spiral >= 11, "{robot}: spiral search inserted {ok_spiral}/12");
-        assert!(ok_straight <= 6, "{robot}: straight descent inserted {ok_straight}/12: the hole-position error is too small");
+        // The bars: the search ≥ 90 %, a straight descent ≤ 50 %.
+        assert!(ok_spiral >= 18, "{robot}: spiral search inserted {ok_spiral}/20");
+        assert!(ok_straight <= 10, "{robot}: straight descent inserted {ok_straight}/20: the hole-position error is too small");
     }
 }
 

@@ -192,8 +192,10 @@ impl Policy for ScriptedPolicy {
                 self.phase = Phase::Search { angle: next };
                 let rn = p.pitch * next / std::f64::consts::TAU;
                 let point = Vector3::new(rn * next.cos(), rn * next.sin(), 0.0);
-                // Goal-relative point → displacement from the tip.
-                let d = Vector3::new(e.x + point.x, e.y + point.y, 0.0);
+                // Goal-relative point → displacement from the tip, yielding to side loads so
+                // a rim caught by the sinking peg is not dragged along.
+                let side = -p.lateral_compliance * force;
+                let d = Vector3::new(e.x + point.x + side.x, e.y + point.y + side.y, 0.0);
                 self.action(d, Some(force.z))
             }
             Phase::Insert => {
