@@ -8,3 +8,4 @@ pub mod error;
 pub use env::{Environment, Outcome, Policy, Step};
 pub use error::{Error, Result};
 pub mod sim;
+pub mod study;

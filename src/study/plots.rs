@@ -1,0 +1,289 @@
+//! PNG charts of the study (plotters, bitmap backend, embedded DejaVu Sans font): the
+//! scenarios' bars (success and mean steps, ours beside the paper's) and the training curves
+//! (episode return and evaluation success against environment steps) read back from the
+//! training CSV logs.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use crate::error::{Error, Result};
+
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+fn fonts() {
+    REGISTER.call_once(|| {
+        // The embedded font parses: a failure here is a build defect, not user input.
+        let _ = register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn plot_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Invalid(format!("cannot draw {}: {e}", path.display()))
+}
+
+/// One scenario's bar: our figures and the paper's (if it reports one).
+#[derive(Debug, Clone)]
+pub struct ScenarioBar {
+    pub label: String,
+    pub success_pct: f64,
+    pub mean_steps: f64,
+    pub paper_success_pct: Option<f64>,
+    pub paper_mean_steps: Option<f64>,
+}
+
+const OURS: RGBColor = RGBColor(31, 119, 180);
+const PAPER: RGBColor = RGBColor(200, 200, 200);
+const SCRIPT: RGBColor = RGBColor(255, 127, 14);
+
+/// Two panels side by side: success rate (%) and mean steps per episode.
+pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
+    fonts();
+    let root = BitMapBackend::new(path, (1400, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    let panels = root.split_evenly((1, 2));
+    let max_steps = bars
+        .iter()
+        .flat_map(|b| [Some(b.mean_steps), b.paper_mean_steps])
+        .flatten()
+        .fold(10.0f64, f64::max)
+        * 1.15;
+    let n = bars.len();
+    for (k, panel) in panels.iter().enumerate() {
+        let (title, top) = if k == 0 { ("success rate (%)", 110.0) } else { ("mean steps per episode", max_steps) };
+        let mut chart = ChartBuilder::on(panel)
+            .caption(title, ("sans-serif", 24))
+            .margin(12)
+            .x_label_area_size(70)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..n as f64, 0.0..top)
+            .map_err(|e| plot_error(path, e))?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n)
+            .x_label_formatter(&|x| {
+                let i = (*x - 0.5).round() as usize;
+                bars.get(i).map(|b| b.label.clone()).unwrap_or_default()
+            })
+            .x_label_style(("sans-serif", 13))
+            .y_label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|e| plot_error(path, e))?;
+        for (i, b) in bars.iter().enumerate() {
+            let x = i as f64;
+            let (ours, paper) = if k == 0 {
+                (b.success_pct, b.paper_success_pct)
+            } else {
+                (b.mean_steps, b.paper_mean_steps)
+            };
+            let colour = if b.label.contains("script") { SCRIPT } else { OURS };
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(x + 0.12, 0.0), (x + 0.5, ours)], colour.filled())))
+                .map_err(|e| plot_error(path, e))?;
+            if let Some(p) = paper {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new([(x + 0.5, 0.0), (x + 0.88, p)], PAPER.filled())))
+                    .map_err(|e| plot_error(path, e))?;
+            }
+            chart
+                .draw_series(std::iter::once(Text::new(format!("{ours:.0}"), (x + 0.16, ours + top * 0.01), ("sans-serif", 14))))
+                .map_err(|e| plot_error(path, e))?;
+        }
+        if k == 0 {
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(0.0, 0.0), (0.0, 0.0)], OURS.filled())))
+                .map_err(|e| plot_error(path, e))?
+                .label("pegrl")
+                .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], OURS.filled()));
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(0.0, 0.0), (0.0, 0.0)], SCRIPT.filled())))
+                .map_err(|e| plot_error(path, e))?
+                .label("scripted search")
+                .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], SCRIPT.filled()));
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(0.0, 0.0), (0.0, 0.0)], PAPER.filled())))
+                .map_err(|e| plot_error(path, e))?
+                .label("paper")
+                .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], PAPER.filled()));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.9))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()
+                .map_err(|e| plot_error(path, e))?;
+        }
+    }
+    root.present().map_err(|e| plot_error(path, e))?;
+    Ok(())
+}
+
+/// Points read from one training CSV log.
+#[derive(Debug, Clone, Default)]
+pub struct TrainingCurve {
+    pub label: String,
+    /// (env step, episode return) per finished episode.
+    pub returns: Vec<(f64, f64)>,
+    /// (env step, evaluation success %) per periodic evaluation.
+    pub eval_success: Vec<(f64, f64)>,
+}
+
+/// Read a training log written by `study::train` (columns found by header name).
+pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let bad = |m: &str| Error::Invalid(format!("{}: {m}", path.display()));
+    let (kind, step) = (col("kind").ok_or_else(|| bad("no `kind` column"))?, col("step").ok_or_else(|| bad("no `step` column"))?);
+    let ret = col("episode_return").ok_or_else(|| bad("no `episode_return` column"))?;
+    let eval = col("eval_success_pct").ok_or_else(|| bad("no `eval_success_pct` column"))?;
+    let mut curve = TrainingCurve { label: label.to_string(), ..Default::default() };
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok());
+        match (f.get(kind).copied(), num(step)) {
+            (Some("episode"), Some(s)) => {
+                if let Some(r) = num(ret) {
+                    curve.returns.push((s, r));
+                }
+            }
+            (Some("eval"), Some(s)) => {
+                if let Some(e) = num(eval) {
+                    curve.eval_success.push((s, e));
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(curve)
+}
+
+/// Moving average over a window of `w` points.
+fn smooth(points: &[(f64, f64)], w: usize) -> Vec<(f64, f64)> {
+    let w = w.max(1);
+    let mut out = Vec::with_capacity(points.len());
+    let mut sum = 0.0;
+    for (i, &(x, y)) in points.iter().enumerate() {
+        sum += y;
+        if i >= w {
+            sum -= points[i - w].1;
+        }
+        out.push((x, sum / (i + 1).min(w) as f64));
+    }
+    out
+}
+
+const CURVE_COLOURS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
+
+/// Two panels: smoothed episode return and evaluation success, against env steps.
+pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
+    fonts();
+    let root = BitMapBackend::new(path, (1400, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    let panels = root.split_evenly((1, 2));
+    let max_x = curves
+        .iter()
+        .flat_map(|c| c.returns.iter().chain(&c.eval_success).map(|p| p.0))
+        .fold(1000.0f64, f64::max);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in curves {
+        for &(_, r) in &smooth(&c.returns, 50) {
+            lo = lo.min(r);
+            hi = hi.max(r);
+        }
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (-10.0, 110.0);
+    }
+    let pad = 0.05 * (hi - lo).max(1.0);
+    for (k, panel) in panels.iter().enumerate() {
+        let (title, y_range) = if k == 0 {
+            ("episode return (moving average of 50)", (lo - pad)..(hi + pad))
+        } else {
+            ("evaluation success (%)", 0.0..105.0)
+        };
+        let mut chart = ChartBuilder::on(panel)
+            .caption(title, ("sans-serif", 24))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0.0..max_x, y_range)
+            .map_err(|e| plot_error(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("environment steps")
+            .x_label_formatter(&|x| if max_x < 20_000.0 { format!("{:.1}k", x / 1000.0) } else { format!("{:.0}k", x / 1000.0) })
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|e| plot_error(path, e))?;
+        for (i, c) in curves.iter().enumerate() {
+            let colour = CURVE_COLOURS[i % CURVE_COLOURS.len()];
+            let pts = if k == 0 { smooth(&c.returns, 50) } else { c.eval_success.clone() };
+            if k == 1 {
+                chart
+                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                    .map_err(|e| plot_error(path, e))?;
+            }
+            chart
+                .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+                .map_err(|e| plot_error(path, e))?
+                .label(c.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(|e| plot_error(path, e))?;
+    }
+    root.present().map_err(|e| plot_error(path, e))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn moving_average_smooths_and_keeps_length() {
+        let pts: Vec<(f64, f64)> = (0..10).map(|i| (i as f64, if i % 2 == 0 { 0.0 } else { 2.0 })).collect();
+        let s = smooth(&pts, 2);
+        assert_eq!(s.len(), 10);
+        assert!(s[5..].iter().all(|p| (p.1 - 1.0).abs() < 1e-12));
+    }
+
+    #[test]
+    fn reads_episode_and_eval_rows_by_header() {
+        let dir = std::env::temp_dir().join(format!("pegrl-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("log.csv");
+        std::fs::write(
+            &csv,
+            "kind,step,episode,episode_return,eval_success_pct\nepisode,100,1,-3.5,\neval,200,,,40\nepisode,300,2,97.0,\n",
+        )
+        .unwrap();
+        let c = read_training_csv(&csv, "x").unwrap();
+        assert_eq!(c.returns, vec![(100.0, -3.5), (300.0, 97.0)]);
+        assert_eq!(c.eval_success, vec![(200.0, 40.0)]);
+        let png = dir.join("curves.png");
+        training_curves(&png, &[c]).unwrap();
+        assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    }
+}
