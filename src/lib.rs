@@ -6,3 +6,4 @@ pub mod error;
 
 pub use env::{Environment, Outcome, Step};
 pub use error::{Error, Result};
+pub mod sac;

@@ -1,0 +1,186 @@
+//! SAC hyperparameters ([`SacConfig`]): serde + TOML, Stable-Baselines3 defaults.
+//!
+//! Read by `agent.rs` (the update), `networks.rs` (layer sizes) and `checkpoint.rs` (stored in
+//! every checkpoint's metadata so a model can be rebuilt and checked before loading).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// Soft Actor-Critic hyperparameters. Defaults follow SB3 `sac/sac.py` (`SAC.__init__`) and the
+/// paper's networks (SPEC "SAC"); every field can be set from TOML, missing fields take defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Adam learning rate of the actor (SB3 `learning_rate` = 3e-4).
+    pub actor_lr: f64,
+    /// Adam learning rate of the twin critics (SB3 uses the same 3e-4).
+    pub critic_lr: f64,
+    /// Adam learning rate of log α (SB3 uses the same 3e-4).
+    pub entropy_lr: f64,
+    /// Replay buffer capacity in transitions (SB3 `buffer_size` = 1e6).
+    pub buffer_size: usize,
+    /// Minibatch size per gradient step (SB3 `batch_size` = 256).
+    pub batch_size: usize,
+    /// Polyak coefficient of the target critics (SB3 `tau` = 0.005).
+    pub tau: f32,
+    /// Discount factor (SB3 `gamma` = 0.99).
+    pub gamma: f32,
+    /// Gradient steps per environment step (SB3 `train_freq` 1, `gradient_steps` 1).
+    pub gradient_steps: usize,
+    /// Uniform random-action steps before learning when training from scratch (SPEC: 1000;
+    /// SB3's own default is 100).
+    pub learning_starts: u64,
+    /// Initial entropy coefficient α (SB3 `ent_coef="auto"` starts at 1.0).
+    pub ent_coef_init: f32,
+    /// Target entropy; `None` means SB3's `"auto"` = −dim(A).
+    pub target_entropy: Option<f32>,
+    /// Lower clamp of the actor's log-std (SB3 `LOG_STD_MIN` = −20, `sac/policies.py`).
+    pub log_std_min: f32,
+    /// Upper clamp of the actor's log-std (SB3 `LOG_STD_MAX` = 2).
+    pub log_std_max: f32,
+    /// Hidden layer widths of the actor (paper: 64, 64; ReLU).
+    pub actor_hidden: Vec<usize>,
+    /// Hidden layer widths of each critic (paper: 300 then 400; ReLU).
+    pub critic_hidden: Vec<usize>,
+    /// Adam epsilon. PyTorch/SB3 use 1e-8; Burn's default is 1e-5, so it is set explicitly.
+    pub adam_eps: f32,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            entropy_lr: 3e-4,
+            buffer_size: 1_000_000,
+            batch_size: 256,
+            tau: 0.005,
+            gamma: 0.99,
+            gradient_steps: 1,
+            learning_starts: 1000,
+            ent_coef_init: 1.0,
+            target_entropy: None,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![300, 400],
+            adam_eps: 1e-8,
+        }
+    }
+}
+
+impl SacConfig {
+    /// Parse a TOML string (all fields optional) and validate it; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
+        let config: Self = toml::from_str(text).map_err(|e| Error::Config {
+            path: origin.to_path_buf(),
+            message: e.message().to_string(),
+        })?;
+        config.validate().map_err(|message| Error::Config {
+            path: origin.to_path_buf(),
+            message,
+        })?;
+        Ok(config)
+    }
+
+    /// Read and validate a TOML file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// The config as TOML text (for logs and run folders).
+    pub fn to_toml_string(&self) -> String {
+        // Serializing a plain struct of numbers and vectors cannot fail.
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// The entropy target for an action space of `action_size` dimensions.
+    pub fn target_entropy(&self, action_size: usize) -> f32 {
+        self.target_entropy.unwrap_or(-(action_size as f32))
+    }
+
+    /// Check ranges once, at the edge; the learner trusts a validated config.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let positive = [
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("entropy_lr", self.entropy_lr),
+            ("ent_coef_init", self.ent_coef_init as f64),
+            ("adam_eps", self.adam_eps as f64),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(format!("{name} must be a positive number, got {value}"));
+            }
+        }
+        if self.batch_size == 0 || self.buffer_size == 0 || self.gradient_steps == 0 {
+            return Err("batch_size, buffer_size and gradient_steps must be at least 1".into());
+        }
+        if self.batch_size > self.buffer_size {
+            return Err(format!(
+                "batch_size {} exceeds buffer_size {}",
+                self.batch_size, self.buffer_size
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
+            return Err(format!(
+                "tau ({}) and gamma ({}) must lie in [0, 1]",
+                self.tau, self.gamma
+            ));
+        }
+        if !(self.log_std_min < self.log_std_max) {
+            return Err(format!(
+                "log_std_min ({}) must be below log_std_max ({})",
+                self.log_std_min, self.log_std_max
+            ));
+        }
+        if self.actor_hidden.is_empty()
+            || self.critic_hidden.is_empty()
+            || self.actor_hidden.contains(&0)
+            || self.critic_hidden.contains(&0)
+        {
+            return Err("actor_hidden and critic_hidden need at least one non-zero layer".into());
+        }
+        if let Some(t) = self.target_entropy
+            && !t.is_finite()
+        {
+            return Err(format!("target_entropy must be finite, got {t}"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_sb3_and_paper() {
+        let c = SacConfig::default();
+        assert_eq!(c.critic_hidden, vec![300, 400]);
+        assert_eq!(c.actor_hidden, vec![64, 64]);
+        assert_eq!(c.target_entropy(9), -9.0);
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn toml_partial_and_errors() {
+        let p = Path::new("x.toml");
+        let c = SacConfig::from_toml_str("actor_lr = 1e-3\nbatch_size = 64\n", p).unwrap();
+        assert_eq!(c.actor_lr, 1e-3);
+        assert_eq!(c.batch_size, 64);
+        assert_eq!(c.tau, 0.005);
+        assert!(SacConfig::from_toml_str("tau = 2.0", p).is_err());
+        assert!(SacConfig::from_toml_str("nonsense = 1", p).is_err());
+        assert!(SacConfig::from_toml_str("batch_size = \"x\"", p).is_err());
+        let back = SacConfig::from_toml_str(&c.to_toml_string(), p).unwrap();
+        assert_eq!(back, c);
+    }
+}

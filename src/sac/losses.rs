@@ -1,0 +1,91 @@
+//! SAC's losses as pure functions, in SB3's form (`sac/sac.py`, `SAC.train`).
+//!
+//! * critic: `0.5 · Σ_k MSE(Q_k(s, a), y)`, `y = r + γ(1 − terminated)(min_k Q̄_k(s', a') − α log π(a'|s'))`;
+//! * actor: `mean(α log π(a|s) − min_k Q_k(s, a))`, `a ~ π(·|s)` reparameterized;
+//! * entropy coefficient: `−mean(log α · (log π + H̄))` with `log π` detached — optimizing
+//!   log α rather than α follows softlearning#37 (cited in SB3 `sac.py`).
+
+use burn::tensor::Tensor;
+use burn::tensor::backend::Backend;
+
+/// Soft Bellman target. Only `terminated` stops bootstrapping: a time-limit truncation still
+/// bootstraps (SB3 issue #284; the buffer keeps the two flags apart).
+///
+/// # Shapes
+/// all `[batch, 1]` → `[batch, 1]`
+pub fn soft_target<B: Backend>(
+    reward: Tensor<B, 2>,
+    terminated: Tensor<B, 2>,
+    next_min_q: Tensor<B, 2>,
+    next_log_prob: Tensor<B, 2>,
+    gamma: f32,
+    alpha: f32,
+) -> Tensor<B, 2> {
+    let soft_value = next_min_q - next_log_prob.mul_scalar(alpha);
+    let not_done = terminated.neg().add_scalar(1.0);
+    reward + not_done * soft_value.mul_scalar(gamma)
+}
+
+/// Twin critic loss `0.5 · Σ_k mean_i (Q_k,i − y_i)²`.
+///
+/// # Shapes
+/// `q: [2, batch, 1]`, `target: [batch, 1]` → `[1]`
+pub fn critic_loss<B: Backend>(q: Tensor<B, 3>, target: Tensor<B, 2>) -> Tensor<B, 1> {
+    let n = target.dims()[0] as f32;
+    let diff = q - target.unsqueeze::<3>(); // broadcast over the critic axis
+    diff.powi_scalar(2).sum().mul_scalar(0.5 / n)
+}
+
+/// Actor loss `mean(α log π − min Q)`.
+///
+/// # Shapes
+/// `log_prob, min_q: [batch, 1]` → `[1]`
+pub fn actor_loss<B: Backend>(log_prob: Tensor<B, 2>, min_q: Tensor<B, 2>, alpha: f32) -> Tensor<B, 1> {
+    (log_prob.mul_scalar(alpha) - min_q).mean()
+}
+
+/// Value of the entropy-coefficient loss `−log α · (mean log π + H̄)`.
+pub fn entropy_coef_loss(log_alpha: f32, mean_log_prob: f32, target_entropy: f32) -> f32 {
+    -log_alpha * (mean_log_prob + target_entropy)
+}
+
+/// Its gradient w.r.t. log α: `−(mean log π + H̄)`. Negative (α grows) when the policy's
+/// entropy `−mean log π` is below the target `H̄`.
+pub fn entropy_coef_grad(mean_log_prob: f32, target_entropy: f32) -> f32 {
+    -(mean_log_prob + target_entropy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    type Inner = burn::backend::NdArray<f32>;
+
+    #[test]
+    fn target_bootstraps_unless_terminated() {
+        let dev = Default::default();
+        let r = Tensor::<Inner, 2>::from_floats([[1.0], [1.0]], &dev);
+        let t = Tensor::<Inner, 2>::from_floats([[0.0], [1.0]], &dev);
+        let q = Tensor::<Inner, 2>::from_floats([[10.0], [10.0]], &dev);
+        let lp = Tensor::<Inner, 2>::from_floats([[-2.0], [-2.0]], &dev);
+        let y = soft_target(r, t, q, lp, 0.5, 0.5).into_data().to_vec::<f32>().unwrap();
+        assert_eq!(y, vec![1.0 + 0.5 * (10.0 + 1.0), 1.0]);
+    }
+
+    #[test]
+    fn critic_loss_is_half_sum_of_mses() {
+        let dev = Default::default();
+        let q = Tensor::<Inner, 3>::from_floats([[[1.0], [2.0]], [[0.0], [4.0]]], &dev);
+        let y = Tensor::<Inner, 2>::from_floats([[1.0], [0.0]], &dev);
+        let l: f32 = critic_loss(q, y).into_scalar();
+        // critic 1: (0 + 4)/2 = 2; critic 2: (1 + 16)/2 = 8.5; half the sum = 5.25
+        assert!((l - 5.25).abs() < 1e-6);
+    }
+
+    #[test]
+    fn entropy_gradient_sign() {
+        // entropy 1 (log π = −1) below target 3 → gradient negative → log α increases.
+        assert!(entropy_coef_grad(-1.0, 3.0) < 0.0);
+        assert!(entropy_coef_grad(-5.0, 3.0) > 0.0);
+        assert_eq!(entropy_coef_loss(0.0, -1.0, 3.0), 0.0);
+    }
+}

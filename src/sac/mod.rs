@@ -1,0 +1,19 @@
+//! Soft Actor-Critic: config, networks, distribution, losses, replay buffer, Polyak update,
+//! agent, checkpoints and the gradient-step benchmark. Only this folder imports Burn; it knows
+//! nothing of MuJoCo.
+
+pub mod agent;
+pub mod bench;
+pub mod buffer;
+pub mod checkpoint;
+pub mod config;
+pub mod distribution;
+pub mod losses;
+pub mod networks;
+pub mod polyak;
+
+pub use agent::{SacAgent, UpdateStats};
+pub use buffer::{Batch, ReplayBuffer, Transition};
+pub use checkpoint::{CheckpointMeta, LoadOptions};
+pub use config::SacConfig;
+pub use networks::Backend;
