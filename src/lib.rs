@@ -6,4 +6,6 @@ pub mod error;
 
 pub use env::{Environment, Outcome, Step};
 pub use error::{Error, Result};
+pub mod classic;
 pub mod sac;
+pub mod study;

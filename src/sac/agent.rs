@@ -100,8 +100,20 @@ impl<B: AutodiffBackend> SacAgent<B> {
             )));
         }
         let mut init_rng = StdRng::seed_from_u64(seed);
-        let actor = Actor::new(obs_size, &config.actor_hidden, action_size, &mut init_rng, device);
-        let critic = TwinCritic::new(obs_size, action_size, &config.critic_hidden, &mut init_rng, device);
+        let actor = Actor::new(
+            obs_size,
+            &config.actor_hidden,
+            action_size,
+            &mut init_rng,
+            device,
+        );
+        let critic = TwinCritic::new(
+            obs_size,
+            action_size,
+            &config.critic_hidden,
+            &mut init_rng,
+            device,
+        );
         // Parameters are created eagerly (no lazy init), so the target is an exact copy with
         // the same parameter ids (SB3 `critic_target.load_state_dict(critic.state_dict())`).
         let target = critic.valid();
@@ -194,11 +206,16 @@ impl<B: AutodiffBackend> SacAgent<B> {
         Ok(())
     }
 
-    fn noise<BB: burn::tensor::backend::Backend>(&mut self, rows: usize, device: &BB::Device) -> Tensor<BB, 2> {
+    fn noise<BB: burn::tensor::backend::Backend>(
+        &mut self,
+        rows: usize,
+        device: &BB::Device,
+    ) -> Tensor<BB, 2> {
         let n = rows * self.action_size;
         self.noise_buf.clear();
-        self.noise_buf
-            .extend((0..n).map(|_| <StandardNormal as Distribution<f32>>::sample(&StandardNormal, &mut self.rng)));
+        self.noise_buf.extend((0..n).map(|_| {
+            <StandardNormal as Distribution<f32>>::sample(&StandardNormal, &mut self.rng)
+        }));
         Tensor::from_data(
             TensorData::new(self.noise_buf.clone(), [rows, self.action_size]),
             device,
@@ -247,7 +264,8 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let target_entropy = self.config.target_entropy(a);
 
         let obs = Tensor::<B, 2>::from_data(TensorData::new(batch.obs.clone(), [n, o]), &device);
-        let actions = Tensor::<B, 2>::from_data(TensorData::new(batch.actions.clone(), [n, a]), &device);
+        let actions =
+            Tensor::<B, 2>::from_data(TensorData::new(batch.actions.clone(), [n, a]), &device);
         let next_obs = Tensor::<B::InnerBackend, 2>::from_data(
             TensorData::new(batch.next_obs.clone(), [n, o]),
             &inner_device,
@@ -273,8 +291,12 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let alpha = self.log_alpha.exp();
         let alpha_loss = entropy_coef_loss(self.log_alpha, mean_log_prob, target_entropy);
         let grad = entropy_coef_grad(mean_log_prob, target_entropy);
-        self.alpha_optim
-            .step(&mut self.log_alpha, grad, self.config.entropy_lr, self.config.adam_eps as f64);
+        self.alpha_optim.step(
+            &mut self.log_alpha,
+            grad,
+            self.config.entropy_lr,
+            self.config.adam_eps as f64,
+        );
 
         // 3. Soft Bellman target, entirely on the inner backend (SB3 `th.no_grad()`).
         let actor_inner = self.actor.valid();
@@ -316,7 +338,8 @@ impl<B: AutodiffBackend> SacAgent<B> {
         // 6. Target critics (SB3 `target_update_interval` = 1).
         let placeholder = self.critic_placeholder().valid();
         let target = std::mem::replace(&mut self.target, placeholder);
-        let (target, _missing) = soft_update::<B, TwinCritic<B>>(target, &self.critic, self.config.tau);
+        let (target, _missing) =
+            soft_update::<B, TwinCritic<B>>(target, &self.critic, self.config.tau);
         self.target = target;
 
         UpdateStats {
@@ -352,8 +375,18 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let (m, s) = actor.forward(t(&batch.next_obs, o));
         let (na, nlp) = sample_squashed(m, s.clamp(lo, hi), noise);
         let nq = self.target.min_q(t(&batch.next_obs, o), na);
-        let y = soft_target(t(&batch.rewards, 1), t(&batch.terminated, 1), nq, nlp, self.config.gamma, self.alpha());
-        let q = self.critic.valid().forward(t(&batch.obs, o), t(&batch.actions, a));
+        let y = soft_target(
+            t(&batch.rewards, 1),
+            t(&batch.terminated, 1),
+            nq,
+            nlp,
+            self.config.gamma,
+            self.alpha(),
+        );
+        let q = self
+            .critic
+            .valid()
+            .forward(t(&batch.obs, o), t(&batch.actions, a));
         critic_loss(q, y).into_scalar().elem::<f32>()
     }
 }

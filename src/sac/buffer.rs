@@ -122,10 +122,13 @@ impl ReplayBuffer {
         for _ in 0..size {
             let i = rng.gen_range(0..self.len);
             out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
-            out.next_obs.extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
-            out.actions.extend_from_slice(&self.actions[i * a..(i + 1) * a]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+            out.actions
+                .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
             out.rewards.push(self.rewards[i]);
-            out.terminated.push(if self.terminated[i] { 1.0 } else { 0.0 });
+            out.terminated
+                .push(if self.terminated[i] { 1.0 } else { 0.0 });
         }
     }
 

@@ -17,9 +17,9 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
 use burn::module::{AutodiffModule, Module, ModuleVisitor, Param};
+use burn::optim::Adam;
 use burn::optim::Optimizer;
 use burn::optim::adaptor::OptimizerAdaptor;
-use burn::optim::Adam;
 use burn::record::{
     FullPrecisionSettings, NamedMpkBytesRecorder, NamedMpkFileRecorder, Record, Recorder,
 };
@@ -202,7 +202,11 @@ impl<B: AutodiffBackend> SacAgent<B> {
     }
 
     /// Load an agent saved by [`SacAgent::save`], validating it first.
-    pub fn load(path: &Path, device: &B::Device, options: &LoadOptions) -> Result<(Self, CheckpointMeta)> {
+    pub fn load(
+        path: &Path,
+        device: &B::Device,
+        options: &LoadOptions,
+    ) -> Result<(Self, CheckpointMeta)> {
         let bytes = std::fs::read(path).map_err(|source| Error::Io {
             path: path.to_path_buf(),
             source,
@@ -213,7 +217,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
         {
             return Err(ckpt_err(
                 path,
-                format!("observation size {} does not match the environment's {o}", meta.observation_size),
+                format!(
+                    "observation size {} does not match the environment's {o}",
+                    meta.observation_size
+                ),
             ));
         }
         if let Some(a) = options.expect_action_size
@@ -221,10 +228,15 @@ impl<B: AutodiffBackend> SacAgent<B> {
         {
             return Err(ckpt_err(
                 path,
-                format!("action size {} does not match the environment's {a}", meta.action_size),
+                format!(
+                    "action size {} does not match the environment's {a}",
+                    meta.action_size
+                ),
             ));
         }
-        if meta.sac.actor_hidden != meta.actor_hidden || meta.sac.critic_hidden != meta.critic_hidden {
+        if meta.sac.actor_hidden != meta.actor_hidden
+            || meta.sac.critic_hidden != meta.critic_hidden
+        {
             return Err(ckpt_err(path, "inconsistent network sizes in metadata"));
         }
         let mut agent = Self::new(
@@ -258,7 +270,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
                 || shapes(&critic) != critic_shapes
                 || shapes(&target) != critic_shapes
             {
-                return Err(ckpt_err(path, "stored tensor shapes do not match its metadata"));
+                return Err(ckpt_err(
+                    path,
+                    "stored tensor shapes do not match its metadata",
+                ));
             }
             if !record.log_alpha.is_finite() {
                 return Err(ckpt_err(path, "stored log α is not finite"));
@@ -297,7 +312,10 @@ pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
 
 fn read_meta_bytes(path: &Path, bytes: &[u8]) -> Result<CheckpointMeta> {
     let head: Head = rmp_serde::from_slice(bytes).map_err(|e| {
-        ckpt_err(path, format!("not a pegrl checkpoint, or corrupt or truncated ({e})"))
+        ckpt_err(
+            path,
+            format!("not a pegrl checkpoint, or corrupt or truncated ({e})"),
+        )
     })?;
     #[derive(Deserialize)]
     struct Version {
@@ -314,7 +332,8 @@ fn read_meta_bytes(path: &Path, bytes: &[u8]) -> Result<CheckpointMeta> {
             ),
         ));
     }
-    serde_json::from_str(&head.item.meta).map_err(|e| ckpt_err(path, format!("unreadable metadata: {e}")))
+    serde_json::from_str(&head.item.meta)
+        .map_err(|e| ckpt_err(path, format!("unreadable metadata: {e}")))
 }
 
 /// Write raw bytes atomically (used by tests that craft files; also handy for logs).
@@ -322,7 +341,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let tmp = dir.join(format!(
         ".{}.{}.partial",
-        path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        path.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         std::process::id()
     ));
     let io = |source, p: &Path| Error::Io {

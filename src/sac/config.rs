@@ -135,7 +135,7 @@ impl SacConfig {
                 self.tau, self.gamma
             ));
         }
-        if !(self.log_std_min < self.log_std_max) {
+        if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return Err(format!(
                 "log_std_min ({}) must be below log_std_max ({})",
                 self.log_std_min, self.log_std_max

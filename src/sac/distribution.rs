@@ -28,7 +28,12 @@ pub fn sample_squashed<B: Backend>(
     let u = mean + log_std.clone().exp() * noise.clone(); // [batch, act]
     let action = u.tanh();
     let gaussian = (noise.powi_scalar(2).mul_scalar(-0.5) - log_std).sub_scalar(HALF_LN_TWO_PI);
-    let correction = (action.clone().powi_scalar(2).neg().add_scalar(1.0 + TANH_EPS)).log();
+    let correction = (action
+        .clone()
+        .powi_scalar(2)
+        .neg()
+        .add_scalar(1.0 + TANH_EPS))
+    .log();
     let log_prob = (gaussian - correction).sum_dim(1); // [batch, 1]
     (action, log_prob)
 }
@@ -68,7 +73,11 @@ mod tests {
     #[test]
     fn log_prob_matches_change_of_variables() {
         let dev = Default::default();
-        let cases = [(0.3f32, -0.5f32, 0.8f32), (-1.0, 0.2, -0.4), (0.0, -1.5, 0.1)];
+        let cases = [
+            (0.3f32, -0.5f32, 0.8f32),
+            (-1.0, 0.2, -0.4),
+            (0.0, -1.5, 0.1),
+        ];
         for (mu, ls, a) in cases {
             let m = Tensor::<Inner, 2>::from_floats([[mu]], &dev);
             let s = Tensor::<Inner, 2>::from_floats([[ls]], &dev);
@@ -88,7 +97,10 @@ mod tests {
         let e = Tensor::<Inner, 2>::from_floats([[0.4, -1.1], [0.9, 0.2]], &dev);
         let (a, lp) = sample_squashed(m.clone(), s.clone(), e);
         let lp2 = log_prob_squashed(m, s, a);
-        let (x, y) = (lp.into_data().to_vec::<f32>().unwrap(), lp2.into_data().to_vec::<f32>().unwrap());
+        let (x, y) = (
+            lp.into_data().to_vec::<f32>().unwrap(),
+            lp2.into_data().to_vec::<f32>().unwrap(),
+        );
         for (p, q) in x.iter().zip(&y) {
             assert!((p - q).abs() < 1e-3, "{p} vs {q}");
         }
@@ -99,11 +111,16 @@ mod tests {
     fn density_integrates_to_one() {
         let dev = Default::default();
         let n = 20_000usize;
-        let xs: Vec<f32> = (0..n).map(|i| -1.0 + (i as f32 + 0.5) * 2.0 / n as f32).collect();
+        let xs: Vec<f32> = (0..n)
+            .map(|i| -1.0 + (i as f32 + 0.5) * 2.0 / n as f32)
+            .collect();
         let a = Tensor::<Inner, 2>::from_data(burn::tensor::TensorData::new(xs, [n, 1]), &dev);
         let m = Tensor::<Inner, 2>::full([n, 1], 0.4, &dev);
         let s = Tensor::<Inner, 2>::full([n, 1], -0.3, &dev);
-        let lp = log_prob_squashed(m, s, a).into_data().to_vec::<f32>().unwrap();
+        let lp = log_prob_squashed(m, s, a)
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap();
         let integral: f64 = lp.iter().map(|&l| (l as f64).exp() * 2.0 / n as f64).sum();
         assert!((integral - 1.0).abs() < 1e-2, "integral {integral}");
     }

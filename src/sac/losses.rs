@@ -40,7 +40,11 @@ pub fn critic_loss<B: Backend>(q: Tensor<B, 3>, target: Tensor<B, 2>) -> Tensor<
 ///
 /// # Shapes
 /// `log_prob, min_q: [batch, 1]` → `[1]`
-pub fn actor_loss<B: Backend>(log_prob: Tensor<B, 2>, min_q: Tensor<B, 2>, alpha: f32) -> Tensor<B, 1> {
+pub fn actor_loss<B: Backend>(
+    log_prob: Tensor<B, 2>,
+    min_q: Tensor<B, 2>,
+    alpha: f32,
+) -> Tensor<B, 1> {
     (log_prob.mul_scalar(alpha) - min_q).mean()
 }
 
@@ -67,7 +71,10 @@ mod tests {
         let t = Tensor::<Inner, 2>::from_floats([[0.0], [1.0]], &dev);
         let q = Tensor::<Inner, 2>::from_floats([[10.0], [10.0]], &dev);
         let lp = Tensor::<Inner, 2>::from_floats([[-2.0], [-2.0]], &dev);
-        let y = soft_target(r, t, q, lp, 0.5, 0.5).into_data().to_vec::<f32>().unwrap();
+        let y = soft_target(r, t, q, lp, 0.5, 0.5)
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap();
         assert_eq!(y, vec![1.0 + 0.5 * (10.0 + 1.0), 1.0]);
     }
 

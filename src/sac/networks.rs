@@ -40,7 +40,10 @@ impl<B: BackendTrait> Dense<B> {
         let w = uniform(rng, d_in * d_out, d_in);
         let b = uniform(rng, d_out, d_in);
         Self {
-            weight: Param::from_tensor(Tensor::from_data(TensorData::new(w, [d_in, d_out]), device)),
+            weight: Param::from_tensor(Tensor::from_data(
+                TensorData::new(w, [d_in, d_out]),
+                device,
+            )),
             bias: Param::from_tensor(Tensor::from_data(TensorData::new(b, [d_out]), device)),
         }
     }
@@ -243,7 +246,10 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(0);
         let actor = Actor::<Inner>::new(24, &[64, 64], 9, &mut rng, &dev);
         let critic = TwinCritic::<Inner>::new(24, 9, &[300, 400], &mut rng, &dev);
-        assert_eq!(actor.num_params(), 24 * 64 + 64 + 64 * 64 + 64 + 2 * (64 * 9 + 9));
+        assert_eq!(
+            actor.num_params(),
+            24 * 64 + 64 + 64 * 64 + 64 + 2 * (64 * 9 + 9)
+        );
         assert_eq!(
             critic.num_params(),
             2 * (33 * 300 + 300 + 300 * 400 + 400 + 400 + 1)
@@ -265,16 +271,20 @@ mod tests {
         let critic = TwinCritic::<Inner>::new(3, 2, &[4], &mut rng, &dev);
         let obs = Tensor::<Inner, 2>::from_floats([[0.1, -0.2, 0.3], [1.0, 0.5, -0.5]], &dev);
         let act = Tensor::<Inner, 2>::from_floats([[0.7, -0.1], [0.0, 0.9]], &dev);
-        let q = critic.forward(obs.clone(), act.clone()).into_data().to_vec::<f32>().unwrap();
+        let q = critic
+            .forward(obs.clone(), act.clone())
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap();
         let x = Tensor::cat(vec![obs, act], 1);
         for k in 0..2 {
-            let w_o = critic.obs_in.weight.val().slice([k..k + 1]).reshape([3, 4]);
-            let w_a = critic.act_in.val().slice([k..k + 1]).reshape([2, 4]);
+            let w_o = critic.obs_in.weight.val().slice(k..k + 1).reshape([3, 4]);
+            let w_a = critic.act_in.val().slice(k..k + 1).reshape([2, 4]);
             let w = Tensor::cat(vec![w_o, w_a], 0);
-            let b1 = critic.obs_in.bias.val().slice([k..k + 1]).reshape([1, 4]);
+            let b1 = critic.obs_in.bias.val().slice(k..k + 1).reshape([1, 4]);
             let h = relu(x.clone().matmul(w) + b1);
-            let w3 = critic.out.weight.val().slice([k..k + 1]).reshape([4, 1]);
-            let b3 = critic.out.bias.val().slice([k..k + 1]).reshape([1, 1]);
+            let w3 = critic.out.weight.val().slice(k..k + 1).reshape([4, 1]);
+            let b3 = critic.out.bias.val().slice(k..k + 1).reshape([1, 1]);
             let qk = (h.matmul(w3) + b3).into_data().to_vec::<f32>().unwrap();
             for i in 0..2 {
                 assert!((qk[i] - q[k * 2 + i]).abs() < 1e-6);

@@ -1,0 +1,4 @@
+//! Training and evaluation drivers over any [`crate::Environment`].
+
+pub mod eval;
+pub mod train;

@@ -1,0 +1,396 @@
+//! The training loop: SAC on any [`Environment`] with random warm-up, periodic deterministic
+//! evaluation, a CSV log, periodic atomic checkpoints, fine-tuning from a checkpoint and resume.
+//!
+//! Follows SB3 `common/off_policy_algorithm.py` (`collect_rollouts`, `_store_transition`):
+//! one env step, store `(s, a, r, s', terminated, truncated)`, then `gradient_steps` updates once
+//! past `learning_starts`. Evaluation uses the same environment, so it runs at the next episode
+//! boundary after it falls due, never in the middle of a training episode.
+
+use std::collections::VecDeque;
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use super::eval::{Deterministic, EvalReport, evaluate};
+use crate::env::{Environment, Outcome};
+use crate::error::{Error, Result};
+use crate::sac::checkpoint::CheckpointInfo;
+use crate::sac::{
+    Backend, Batch, LoadOptions, ReplayBuffer, SacAgent, SacConfig, Transition, UpdateStats,
+};
+
+/// Options of one training run.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Total environment steps of the agent at the end of the run (a resumed run continues
+    /// from its checkpoint's count up to this).
+    pub steps: u64,
+    pub seed: u64,
+    /// Checkpoint path (written every `checkpoint_every` steps and at the end). `None`: no file.
+    pub out: Option<PathBuf>,
+    /// CSV log path; `None` with `out` set means `out` with extension `.csv`.
+    pub log: Option<PathBuf>,
+    /// Deterministic evaluation every this many steps (0: only at the end).
+    pub eval_every: u64,
+    /// Number of fixed starts per evaluation.
+    pub eval_episodes: usize,
+    /// Checkpoint every this many steps (0: only at the end).
+    pub checkpoint_every: u64,
+    /// Start from this checkpoint's weights (fine-tuning): no random warm-up, fresh buffer.
+    pub init: Option<PathBuf>,
+    /// With `init`: keep the checkpoint's optimizer moments instead of fresh ones.
+    pub keep_optimizer: bool,
+    /// Continue the run saved at `out` (weights, optimizer, step count); append to the log.
+    pub resume: bool,
+    /// Name stored in checkpoints (robot or task).
+    pub env_name: String,
+    /// Opaque task configuration stored in checkpoints.
+    pub task_config: String,
+    /// Show an indicatif progress bar.
+    pub progress: bool,
+}
+
+impl TrainOptions {
+    pub fn new(steps: u64, seed: u64) -> Self {
+        Self {
+            steps,
+            seed,
+            out: None,
+            log: None,
+            eval_every: 10_000,
+            eval_episodes: 10,
+            checkpoint_every: 50_000,
+            init: None,
+            keep_optimizer: false,
+            resume: false,
+            env_name: String::new(),
+            task_config: String::new(),
+            progress: true,
+        }
+    }
+
+    fn log_path(&self) -> Option<PathBuf> {
+        self.log
+            .clone()
+            .or_else(|| self.out.as_ref().map(|p| p.with_extension("csv")))
+    }
+}
+
+/// What a run produced.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Agent's total env steps at the end.
+    pub steps: u64,
+    /// Steps taken in this run.
+    pub run_steps: u64,
+    pub episodes: u64,
+    pub steps_per_second: f64,
+    pub final_eval: EvalReport,
+    pub evaluations: Vec<(u64, EvalReport)>,
+    pub checkpoint: Option<PathBuf>,
+    pub last_update: Option<UpdateStats>,
+}
+
+const CSV_HEADER: &str = "kind,step,episode,episode_return,episode_length,success,outcome,critic_loss,actor_loss,alpha,steps_per_s,eval_success_pct,eval_mean_steps,eval_mean_return";
+
+struct CsvLog {
+    path: PathBuf,
+    file: BufWriter<File>,
+}
+
+impl CsvLog {
+    fn open(path: &Path, append: bool) -> Result<Self> {
+        let io = |source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        if let Some(dir) = path.parent()
+            && !dir.as_os_str().is_empty()
+        {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let existed = append && path.exists();
+        let file = if append {
+            OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .map_err(io)?
+        } else {
+            File::create(path).map_err(io)?
+        };
+        let mut log = Self {
+            path: path.to_path_buf(),
+            file: BufWriter::new(file),
+        };
+        if !existed {
+            log.line(CSV_HEADER)?;
+        }
+        Ok(log)
+    }
+    fn line(&mut self, s: &str) -> Result<()> {
+        writeln!(self.file, "{s}")
+            .and_then(|_| self.file.flush())
+            .map_err(|source| Error::Io {
+                path: self.path.clone(),
+                source,
+            })
+    }
+}
+
+fn outcome_name(o: Option<Outcome>) -> &'static str {
+    match o {
+        Some(Outcome::Success) => "success",
+        Some(Outcome::Collision) => "collision",
+        Some(Outcome::Timeout) => "timeout",
+        Some(Outcome::Unstable) => "unstable",
+        None => "",
+    }
+}
+
+/// Train a SAC agent on `env` with `config` (ignored for network sizes when resuming or
+/// fine-tuning: those come from the checkpoint; learning rates etc. are taken from `config`).
+pub fn train(
+    env: &mut dyn Environment,
+    config: &SacConfig,
+    opts: &TrainOptions,
+) -> Result<TrainSummary> {
+    config.validate().map_err(Error::Invalid)?;
+    let (obs_size, act_size) = (env.observation_size(), env.action_size());
+    if opts.eval_episodes == 0 || opts.eval_episodes > env.eval_starts() {
+        return Err(Error::Invalid(format!(
+            "eval_episodes {} must be in 1..={} (the environment's fixed starts)",
+            opts.eval_episodes,
+            env.eval_starts()
+        )));
+    }
+    if let (Some(init), Some(out)) = (&opts.init, &opts.out)
+        && (init == out
+            || (out.exists()
+                && std::fs::canonicalize(init).ok() == std::fs::canonicalize(out).ok()))
+    {
+        return Err(Error::Invalid(format!(
+            "--init {} and --out are the same file; fine-tuning never overwrites its input",
+            init.display()
+        )));
+    }
+    if opts.resume && opts.init.is_some() {
+        return Err(Error::Invalid("resume and init cannot be combined".into()));
+    }
+    let device = Default::default();
+    let load = |path: &Path, keep: bool| {
+        SacAgent::<Backend>::load(
+            path,
+            &device,
+            &LoadOptions {
+                expect_observation_size: Some(obs_size),
+                expect_action_size: Some(act_size),
+                keep_optimizer: keep,
+                seed: opts.seed,
+            },
+        )
+    };
+    let (mut agent, start_step, warmup) = if opts.resume {
+        let out = opts
+            .out
+            .as_ref()
+            .ok_or_else(|| Error::Invalid("resume needs the checkpoint path (out)".into()))?;
+        let (mut agent, meta) = load(out, true)?;
+        agent.set_learning_config(merge_sizes(config, &meta.sac))?;
+        (agent, meta.env_steps, false)
+    } else if let Some(init) = &opts.init {
+        let (mut agent, _meta) = load(init, opts.keep_optimizer)?;
+        agent.set_learning_config(merge_sizes(config, agent.config()))?;
+        (agent, 0, false)
+    } else {
+        (
+            SacAgent::<Backend>::new(config.clone(), obs_size, act_size, opts.seed, &device)?,
+            0,
+            true,
+        )
+    };
+    let cfg = agent.config().clone();
+    // Reseed from seed and step so a resumed run does not replay the first run's noise.
+    let mut rng =
+        StdRng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9).wrapping_add(start_step));
+    agent.reseed(opts.seed.wrapping_add(start_step).wrapping_add(1));
+
+    let run_steps = opts.steps.saturating_sub(start_step);
+    let capacity = cfg
+        .buffer_size
+        .min(run_steps.max(1) as usize)
+        .max(cfg.batch_size);
+    let mut buffer = ReplayBuffer::new(capacity, obs_size, act_size)?;
+    let mut log = match opts.log_path() {
+        Some(p) => Some(CsvLog::open(&p, opts.resume)?),
+        None => None,
+    };
+    let info = |steps: u64| CheckpointInfo {
+        env_name: opts.env_name.clone(),
+        env_steps: steps,
+        task_config: opts.task_config.clone(),
+    };
+
+    let bar = if opts.progress {
+        ProgressBar::new(opts.steps)
+    } else {
+        ProgressBar::with_draw_target(Some(opts.steps), ProgressDrawTarget::hidden())
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps {per_sec} eta {eta} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(start_step);
+
+    let started = Instant::now();
+    let mut batch = Batch::default();
+    let mut last: Option<UpdateStats> = None;
+    let mut recent: VecDeque<(f64, bool)> = VecDeque::new();
+    let mut evaluations = Vec::new();
+    let mut eval_due = false;
+    let mut episodes = 0u64;
+    let mut obs = env.reset(&mut rng)?;
+    let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
+    let mut random_action = vec![0.0f32; act_size];
+
+    for step in start_step + 1..=opts.steps {
+        let action = if warmup && step <= cfg.learning_starts {
+            for x in random_action.iter_mut() {
+                *x = rng.gen_range(-1.0..=1.0);
+            }
+            random_action.clone()
+        } else {
+            agent.act(&obs, false)
+        };
+        let s = env.step(&action);
+        buffer.push(Transition {
+            obs: &obs,
+            action: &action,
+            reward: s.reward,
+            next_obs: &s.observation,
+            terminated: s.terminated,
+            truncated: s.truncated,
+        });
+        ep_return += s.reward as f64;
+        ep_len += 1;
+
+        // From scratch: learn after `learning_starts` (SB3: `num_timesteps > learning_starts`).
+        // From a checkpoint: as soon as the fresh buffer holds one batch.
+        let ready = if warmup {
+            step > cfg.learning_starts && !buffer.is_empty()
+        } else {
+            buffer.len() >= cfg.batch_size
+        };
+        if ready {
+            for _ in 0..cfg.gradient_steps {
+                buffer.sample_into(cfg.batch_size, &mut rng, &mut batch);
+                last = Some(agent.update(&batch));
+            }
+        }
+        if opts.eval_every > 0 && step % opts.eval_every == 0 {
+            eval_due = true;
+        }
+
+        if s.done() {
+            episodes += 1;
+            let success = s.outcome == Some(Outcome::Success);
+            recent.push_back((ep_return, success));
+            if recent.len() > 100 {
+                recent.pop_front();
+            }
+            let sps = (step - start_step) as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            if let Some(log) = log.as_mut() {
+                let (c, a, al) = last.map_or((f32::NAN, f32::NAN, agent.alpha()), |u| {
+                    (u.critic_loss, u.actor_loss, u.alpha)
+                });
+                log.line(&format!(
+                    "episode,{step},{episodes},{ep_return:.4},{ep_len},{},{},{c:.6},{a:.6},{al:.6},{sps:.1},,,",
+                    success as u8,
+                    outcome_name(s.outcome)
+                ))?;
+            }
+            let n = recent.len() as f64;
+            let mean_ret = recent.iter().map(|r| r.0).sum::<f64>() / n;
+            let succ = 100.0 * recent.iter().filter(|r| r.1).count() as f64 / n;
+            bar.set_message(format!(
+                "success {succ:.0}% return {mean_ret:.1} α {:.3}",
+                agent.alpha()
+            ));
+            if eval_due {
+                eval_due = false;
+                let report = evaluate(env, &mut Deterministic(&mut agent), opts.eval_episodes)?;
+                log_eval(log.as_mut(), step, episodes, &report, sps)?;
+                evaluations.push((step, report));
+            }
+            obs = env.reset(&mut rng)?;
+            ep_return = 0.0;
+            ep_len = 0;
+        } else {
+            obs = s.observation;
+        }
+
+        if opts.checkpoint_every > 0
+            && step % opts.checkpoint_every == 0
+            && let Some(out) = &opts.out
+        {
+            agent.save(out, &info(step))?;
+        }
+        bar.set_position(step);
+    }
+    bar.finish_and_clear();
+
+    let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+    let sps = run_steps as f64 / elapsed;
+    let final_eval = evaluate(env, &mut Deterministic(&mut agent), opts.eval_episodes)?;
+    log_eval(
+        log.as_mut(),
+        opts.steps.max(start_step),
+        episodes,
+        &final_eval,
+        sps,
+    )?;
+    if let Some(out) = &opts.out {
+        agent.save(out, &info(opts.steps.max(start_step)))?;
+    }
+    Ok(TrainSummary {
+        steps: opts.steps.max(start_step),
+        run_steps,
+        episodes,
+        steps_per_second: sps,
+        final_eval,
+        evaluations,
+        checkpoint: opts.out.clone(),
+        last_update: last,
+    })
+}
+
+/// `config` with the network sizes (which a checkpoint fixes) taken from `stored`.
+fn merge_sizes(config: &SacConfig, stored: &SacConfig) -> SacConfig {
+    SacConfig {
+        actor_hidden: stored.actor_hidden.clone(),
+        critic_hidden: stored.critic_hidden.clone(),
+        ..config.clone()
+    }
+}
+
+fn log_eval(
+    log: Option<&mut CsvLog>,
+    step: u64,
+    episodes: u64,
+    r: &EvalReport,
+    sps: f64,
+) -> Result<()> {
+    if let Some(log) = log {
+        log.line(&format!(
+            "eval,{step},{episodes},,,,,,,,{sps:.1},{:.2},{:.2},{:.4}",
+            r.success_rate_pct, r.mean_steps, r.mean_return
+        ))?;
+    }
+    Ok(())
+}

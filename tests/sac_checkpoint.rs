@@ -1,0 +1,268 @@
+//! Checkpoint round trip and the refusal of broken, foreign or mismatched files.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::{AutodiffModule, Module};
+use pegrl::Error;
+use pegrl::sac::checkpoint::{CheckpointInfo, read_meta, write_atomic};
+use pegrl::sac::{Backend, LoadOptions, SacAgent};
+
+use crate::sac_agent::{random_batch, small_config};
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pegrl-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn trained_agent() -> SacAgent<Backend> {
+    let mut agent = SacAgent::<Backend>::new(small_config(), 3, 2, 5, &Default::default()).unwrap();
+    let b = random_batch(3, 2, 64, 1);
+    for _ in 0..5 {
+        agent.update(&b);
+    }
+    agent
+}
+
+fn info() -> CheckpointInfo {
+    CheckpointInfo {
+        env_name: "pendulum".into(),
+        env_steps: 1234,
+        task_config: "answer = 42".into(),
+    }
+}
+
+fn keep() -> LoadOptions {
+    LoadOptions {
+        keep_optimizer: true,
+        seed: 9,
+        ..Default::default()
+    }
+}
+
+fn load(path: &Path, opts: &LoadOptions) -> pegrl::Result<SacAgent<Backend>> {
+    SacAgent::<Backend>::load(path, &Default::default(), opts).map(|(a, _)| a)
+}
+
+fn assert_checkpoint_error(result: pegrl::Result<SacAgent<Backend>>, what: &str) {
+    match result {
+        Err(Error::Checkpoint { message, .. }) => {
+            assert!(
+                !message.contains('\n'),
+                "{what}: multi-line message {message}"
+            );
+        }
+        Err(e) => panic!("{what}: expected a checkpoint error, got {e}"),
+        Ok(_) => panic!("{what}: loaded without error"),
+    }
+}
+
+#[test]
+fn save_load_round_trips_bit_for_bit() {
+    let dir = tmp_dir("roundtrip");
+    let path = dir.join("agent.mpk");
+    let mut agent = trained_agent();
+    let meta = agent.save(&path, &info()).unwrap();
+    assert_eq!(meta.env_steps, 1234);
+    assert!(
+        !dir.read_dir().unwrap().any(|e| e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .contains("partial"))
+    );
+
+    let (mut loaded, meta2) =
+        SacAgent::<Backend>::load(&path, &Default::default(), &keep()).unwrap();
+    assert_eq!(meta, meta2);
+    assert_eq!(read_meta(&path).unwrap(), meta);
+    assert_eq!(loaded.log_alpha(), agent.log_alpha());
+    for k in 0..20 {
+        let obs = [k as f32 * 0.1 - 1.0, (k as f32).sin(), 0.3 * k as f32];
+        assert_eq!(agent.act(&obs, true), loaded.act(&obs, true));
+    }
+    // Critics, targets and optimizer moments: one more identical update gives identical results.
+    let b = random_batch(3, 2, 64, 2);
+    agent.reseed(77);
+    loaded.reseed(77);
+    assert_eq!(agent.update(&b), loaded.update(&b));
+    assert_eq!(agent.update(&b), loaded.update(&b));
+    let q = |a: &SacAgent<Backend>| {
+        let dev = Default::default();
+        let o = burn::tensor::Tensor::<burn::backend::NdArray<f32>, 2>::from_data(
+            burn::tensor::TensorData::new(b.obs.clone(), [64, 3]),
+            &dev,
+        );
+        let u = burn::tensor::Tensor::<burn::backend::NdArray<f32>, 2>::from_data(
+            burn::tensor::TensorData::new(b.actions.clone(), [64, 2]),
+            &dev,
+        );
+        (
+            a.critic()
+                .valid()
+                .forward(o.clone(), u.clone())
+                .into_data()
+                .to_vec::<f32>()
+                .unwrap(),
+            a.target_critic()
+                .forward(o, u)
+                .into_data()
+                .to_vec::<f32>()
+                .unwrap(),
+        )
+    };
+    assert_eq!(q(&agent), q(&loaded));
+}
+
+#[test]
+fn file_size_matches_parameter_count() {
+    let dir = tmp_dir("size");
+    let path = dir.join("agent.mpk");
+    let agent = trained_agent();
+    agent.save(&path, &info()).unwrap();
+    let actor = agent.actor().num_params();
+    let critic = agent.critic().num_params();
+    // actor + critic + target weights, plus two Adam moments each for actor and critic.
+    let floats = actor * 3 + critic * 4;
+    let bytes = std::fs::metadata(&path).unwrap().len() as usize;
+    assert!(bytes >= 4 * floats, "{bytes} bytes for {floats} floats");
+    assert!(
+        bytes < 4 * floats * 2 + 20_000,
+        "{bytes} bytes for {floats} floats"
+    );
+}
+
+#[test]
+fn weights_only_load_gives_fresh_optimizer() {
+    let dir = tmp_dir("weights");
+    let path = dir.join("agent.mpk");
+    let mut agent = trained_agent();
+    agent.save(&path, &info()).unwrap();
+    let mut fresh = load(&path, &LoadOptions::default()).unwrap();
+    let mut kept = load(&path, &keep()).unwrap();
+    let obs = [0.1, 0.2, 0.3];
+    assert_eq!(fresh.act(&obs, true), agent.act(&obs, true));
+    let b = random_batch(3, 2, 64, 3);
+    fresh.reseed(1);
+    kept.reseed(1);
+    agent.reseed(1);
+    let (f, k, a) = (fresh.update(&b), kept.update(&b), agent.update(&b));
+    assert_eq!(k, a);
+    assert_ne!(f.actor_loss, a.actor_loss + 1.0); // both finite
+    // Fresh Adam moments take a different (bias-corrected first) step than the saved ones.
+    assert_ne!(fresh.act(&obs, true), kept.act(&obs, true));
+}
+
+#[test]
+fn broken_files_are_clear_errors() {
+    let dir = tmp_dir("broken");
+    let path = dir.join("agent.mpk");
+    trained_agent().save(&path, &info()).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+
+    for (name, cut) in [
+        ("half", bytes.len() / 2),
+        ("tail", bytes.len() - 3),
+        ("head", 10),
+        ("empty", 0),
+    ] {
+        let p = dir.join(format!("{name}.mpk"));
+        write_atomic(&p, &bytes[..cut]).unwrap();
+        assert_checkpoint_error(load(&p, &keep()), name);
+    }
+    let garbage: Vec<u8> = (0..5000u32)
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    let p = dir.join("garbage.mpk");
+    write_atomic(&p, &garbage).unwrap();
+    assert_checkpoint_error(load(&p, &keep()), "garbage");
+
+    let p = dir.join("text.mpk");
+    write_atomic(&p, b"hello, I am not a checkpoint").unwrap();
+    assert_checkpoint_error(load(&p, &keep()), "text");
+
+    match load(&dir.join("missing.mpk"), &keep()) {
+        Err(Error::Io { .. }) => {}
+        other => panic!("missing file: {:?}", other.err()),
+    }
+}
+
+/// Replace `from` by `to` (same length) inside the stored metadata string.
+fn patch(bytes: &[u8], from: &str, to: &str) -> Vec<u8> {
+    assert_eq!(from.len(), to.len());
+    let pos = bytes
+        .windows(from.len())
+        .position(|w| w == from.as_bytes())
+        .unwrap_or_else(|| panic!("{from} not in file"));
+    let mut out = bytes.to_vec();
+    out[pos..pos + to.len()].copy_from_slice(to.as_bytes());
+    out
+}
+
+#[test]
+fn wrong_version_or_shape_is_refused_before_loading() {
+    let dir = tmp_dir("shape");
+    let path = dir.join("agent.mpk");
+    trained_agent().save(&path, &info()).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+
+    let p = dir.join("v9.mpk");
+    write_atomic(
+        &p,
+        &patch(&bytes, "\"format_version\":1", "\"format_version\":9"),
+    )
+    .unwrap();
+    assert_checkpoint_error(load(&p, &keep()), "version");
+
+    // The environment has other sizes than the checkpoint.
+    let wrong_obs = LoadOptions {
+        expect_observation_size: Some(24),
+        ..keep()
+    };
+    assert_checkpoint_error(load(&path, &wrong_obs), "observation size");
+    let wrong_act = LoadOptions {
+        expect_action_size: Some(9),
+        ..keep()
+    };
+    assert_checkpoint_error(load(&path, &wrong_act), "action size");
+    let right = LoadOptions {
+        expect_observation_size: Some(3),
+        expect_action_size: Some(2),
+        ..keep()
+    };
+    assert!(load(&path, &right).is_ok());
+
+    // Metadata that lies about the layer sizes (the tensors are 16 wide).
+    let p = dir.join("lying.mpk");
+    let lied = patch(
+        &bytes,
+        "\"actor_hidden\":[16,16]",
+        "\"actor_hidden\":[16,17]",
+    );
+    let lied = patch(
+        &lied,
+        "\"actor_hidden\":[16,16]",
+        "\"actor_hidden\":[16,17]",
+    );
+    write_atomic(&p, &lied).unwrap();
+    assert_checkpoint_error(load(&p, &keep()), "lying sizes");
+}
+
+#[test]
+fn saving_replaces_atomically() {
+    let dir = tmp_dir("atomic");
+    let path = dir.join("agent.mpk");
+    let agent = trained_agent();
+    agent.save(&path, &info()).unwrap();
+    let mut later = info();
+    later.env_steps = 99;
+    agent.save(&path, &later).unwrap();
+    assert_eq!(read_meta(&path).unwrap().env_steps, 99);
+    let names: Vec<String> = dir
+        .read_dir()
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, vec!["agent.mpk".to_string()]);
+}

@@ -1,0 +1,153 @@
+//! The training loop end to end on Pendulum: learning beats random, logs, checkpoints, resume,
+//! fine-tuning from a checkpoint.
+
+use pegrl::Environment;
+use pegrl::classic::{Pendulum, pendulum_config};
+use pegrl::sac::SacConfig;
+use pegrl::sac::checkpoint::read_meta;
+use pegrl::study::eval::evaluate;
+use pegrl::study::train::{TrainOptions, train};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+fn tmp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("pegrl-train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A short SAC run on Pendulum (RL Zoo config) clearly beats the random policy.
+#[test]
+fn pendulum_short_training_beats_random() {
+    let mut env = Pendulum::new(10);
+    let mut rng = StdRng::seed_from_u64(0);
+    let mut random = |_: &[f32]| vec![rng.gen_range(-1.0f32..=1.0)];
+    let random_report = evaluate(&mut env, &mut random, 10).unwrap();
+    assert!(
+        random_report.mean_return < -900.0,
+        "random {}",
+        random_report.mean_return
+    );
+
+    let mut opts = TrainOptions::new(4000, 1);
+    opts.progress = false;
+    opts.eval_every = 0;
+    let summary = train(&mut env, &pendulum_config(), &opts).unwrap();
+    let ret = summary.final_eval.mean_return;
+    eprintln!(
+        "pendulum 4000 steps: {ret:.1} ± {:.1} (random {:.1})",
+        summary.final_eval.std_return, random_report.mean_return
+    );
+    // Measured ≈ −180 at 3000 steps (seed 0); −450 leaves a wide margin yet is far above random.
+    assert!(ret > -450.0, "trained mean return {ret}");
+}
+
+fn tiny() -> SacConfig {
+    SacConfig {
+        actor_hidden: vec![8],
+        critic_hidden: vec![8, 8],
+        batch_size: 32,
+        learning_starts: 100,
+        ..SacConfig::default()
+    }
+}
+
+#[test]
+fn log_checkpoint_resume_and_init() {
+    let dir = tmp_dir("loop");
+    let out = dir.join("run.mpk");
+    let mut env = Pendulum::new(3);
+    let mut opts = TrainOptions::new(600, 3);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_every = 400;
+    opts.eval_episodes = 2;
+    opts.checkpoint_every = 300;
+    opts.env_name = "pendulum".into();
+    let s = train(&mut env, &tiny(), &opts).unwrap();
+    assert_eq!(s.steps, 600);
+    assert_eq!(s.episodes, 3);
+    assert_eq!(s.evaluations.len(), 1);
+    assert_eq!(read_meta(&out).unwrap().env_steps, 600);
+    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[0].starts_with("kind,step,episode"));
+    assert_eq!(
+        lines.iter().filter(|l| l.starts_with("episode,")).count(),
+        3
+    );
+    assert_eq!(lines.iter().filter(|l| l.starts_with("eval,")).count(), 2);
+    let cols = lines[0].split(',').count();
+    assert!(lines.iter().all(|l| l.split(',').count() == cols));
+
+    // Resume to 1000 steps: same checkpoint, appended log, step count continues.
+    opts.steps = 1000;
+    opts.resume = true;
+    let s = train(&mut env, &tiny(), &opts).unwrap();
+    assert_eq!(s.run_steps, 400);
+    assert_eq!(read_meta(&out).unwrap().env_steps, 1000);
+    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    assert_eq!(csv.lines().filter(|l| l.starts_with("kind,")).count(), 1);
+    assert_eq!(csv.lines().filter(|l| l.starts_with("episode,")).count(), 5);
+
+    // Fine-tune from it into a new file; refusing to overwrite the input.
+    let mut ft = TrainOptions::new(400, 4);
+    ft.progress = false;
+    ft.eval_episodes = 2;
+    ft.init = Some(out.clone());
+    ft.out = Some(out.clone());
+    assert!(train(&mut env, &tiny(), &ft).is_err());
+    let out2 = dir.join("ft.mpk");
+    ft.out = Some(out2.clone());
+    let s = train(&mut env, &tiny(), &ft).unwrap();
+    assert_eq!(s.steps, 400);
+    assert_eq!(read_meta(&out2).unwrap().env_steps, 400);
+    assert_eq!(read_meta(&out).unwrap().env_steps, 1000);
+
+    // A checkpoint for another observation size is refused with a clear error.
+    struct Wide(Pendulum);
+    impl Environment for Wide {
+        fn observation_size(&self) -> usize {
+            4
+        }
+        fn action_size(&self) -> usize {
+            1
+        }
+        fn reset(&mut self, rng: &mut StdRng) -> pegrl::Result<Vec<f32>> {
+            self.0.reset(rng).map(|mut o| {
+                o.push(0.0);
+                o
+            })
+        }
+        fn eval_starts(&self) -> usize {
+            self.0.eval_starts()
+        }
+        fn reset_eval(&mut self, i: usize) -> pegrl::Result<Vec<f32>> {
+            self.0.reset_eval(i).map(|mut o| {
+                o.push(0.0);
+                o
+            })
+        }
+        fn step(&mut self, a: &[f32]) -> pegrl::Step {
+            let mut s = self.0.step(a);
+            s.observation.push(0.0);
+            s
+        }
+    }
+    ft.out = Some(dir.join("wide.mpk"));
+    let err = train(&mut Wide(Pendulum::new(3)), &tiny(), &ft).unwrap_err();
+    assert!(matches!(err, pegrl::Error::Checkpoint { .. }), "{err}");
+}
+
+#[test]
+fn bad_options_are_errors() {
+    let mut env = Pendulum::new(3);
+    let mut opts = TrainOptions::new(10, 0);
+    opts.progress = false;
+    opts.eval_episodes = 5;
+    assert!(train(&mut env, &tiny(), &opts).is_err());
+    opts.eval_episodes = 1;
+    opts.resume = true;
+    assert!(train(&mut env, &tiny(), &opts).is_err());
+}
