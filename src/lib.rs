@@ -1,11 +1,20 @@
 //! pegrl: Soft Actor-Critic peg-in-hole insertion through an adaptive hybrid motion/force
 //! controller on simulated UR5e and Franka Panda arms (MuJoCo), with cross-robot transfer.
+//!
+//! - [`sim`]: the MuJoCo task (models, scene, physics, controller, IK, environment, scripts);
+//! - [`sac`]: Soft Actor-Critic in Burn (networks, losses, buffer, agent, checkpoints);
+//! - [`classic`]: Pendulum, to validate the learner on a known task;
+//! - [`study`]: training and evaluation drivers, the transfer scenarios, reports and plots.
+//!
+//! The learner only sees [`Environment`], so it never depends on MuJoCo.
 
+pub mod classic;
 pub mod config;
 pub mod env;
 pub mod error;
+pub mod sac;
+pub mod sim;
+pub mod study;
 
 pub use env::{Environment, Outcome, Policy, Step};
 pub use error::{Error, Result};
-pub mod sim;
-pub mod study;

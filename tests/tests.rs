@@ -1,4 +1,7 @@
-//! pegrl's integration tests: one binary, one module per concern.
+//! pegrl's one integration-test binary (`autotests = false`); one module per concern.
 
+mod sac_agent;
+mod sac_checkpoint;
+mod sac_train;
 mod sim_env;
 mod sim_models;

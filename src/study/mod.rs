@@ -1,3 +1,6 @@
-//! The study: training runs, evaluation, the paper's scenarios, reports and plots.
+//! The study: training and evaluation drivers over any [`crate::Environment`], the paper's
+//! transfer scenarios, reports and plots.
 
+pub mod eval;
 pub mod plots;
+pub mod train;
