@@ -1,6 +1,8 @@
 //! The study: training and evaluation drivers over any [`crate::Environment`], the paper's
-//! transfer scenarios, reports and plots.
+//! transfer scenarios, the benchmark, reports and plots.
 
+pub mod bench;
 pub mod eval;
 pub mod plots;
+pub mod scenarios;
 pub mod train;

@@ -1,0 +1,296 @@
+//! Command-line interface: parse with clap, validate once, run one subcommand.
+//!
+//! `train`, `eval`, `study`, `bench` and `pendulum`; every error reaches `main` as one line.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use pegrl::config::{RobotProfile, TaskConfig, project_root};
+use pegrl::sac::SacConfig;
+use pegrl::sim::PegInHoleEnv;
+use pegrl::study::eval::EvalReport;
+use pegrl::study::train::{TrainOptions, train};
+use pegrl::study::{bench, scenarios};
+
+#[derive(Debug, Parser)]
+#[command(name = "pegrl", version, about = "SAC peg-in-hole insertion through a hybrid motion/force controller on simulated UR5e and Panda, with cross-robot transfer")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a SAC agent on one robot (from scratch, from a checkpoint, or resumed).
+    Train(TrainArgs),
+    /// Evaluate a checkpoint or a scripted policy on the fixed evaluation starts.
+    Eval(EvalArgs),
+    /// The paper's five transfer scenarios on the shipped checkpoints: table, JSON, charts.
+    Study(StudyArgs),
+    /// Performance figures: SAC gradient step, environment overhead, training steps/s.
+    Bench(BenchArgs),
+    /// Learner sanity check on Pendulum (RL Zoo reports −157 ± 89 after 20k steps).
+    Pendulum(PendulumArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Robot profile name (configs/robots/<name>.toml).
+    #[arg(long)]
+    pub robot: String,
+    /// Start from this checkpoint's weights (fine-tuning); never overwritten.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
+    /// Total environment steps.
+    #[arg(long, default_value_t = 200_000)]
+    pub steps: u64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Checkpoint to write [default: runs/<robot>[_from_<init>].mpk]; the CSV log goes beside it.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// SAC hyperparameters (TOML) [default: configs/sac.toml].
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Task configuration (TOML) [default: configs/task.toml].
+    #[arg(long)]
+    pub task: Option<PathBuf>,
+    /// Continue the run saved at --out (weights, optimizers, step count; appends to the log).
+    #[arg(long)]
+    pub resume: bool,
+    /// With --init: keep the checkpoint's optimizer moments.
+    #[arg(long)]
+    pub keep_optimizer: bool,
+    /// Periodic deterministic evaluation every N steps.
+    #[arg(long, default_value_t = 10_000)]
+    pub eval_every: u64,
+    /// Fixed starts per periodic evaluation.
+    #[arg(long, default_value_t = 20)]
+    pub eval_episodes: usize,
+    /// Checkpoint every N steps.
+    #[arg(long, default_value_t = 5_000)]
+    pub checkpoint_every: u64,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PolicyKind {
+    /// The SAC checkpoint given by --model (deterministic: tanh of the mean).
+    Model,
+    /// The scripted spiral search (the baseline).
+    Scripted,
+    /// Straight descent onto the given goal, no search.
+    Straight,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    #[arg(long, default_value = "ur5e")]
+    pub robot: String,
+    /// Checkpoint [default: checkpoints/<robot>.mpk].
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = PolicyKind::Model)]
+    pub policy: PolicyKind,
+    /// Number of fixed starts (the first N of configs/eval_starts.toml).
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[arg(long)]
+    pub task: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// Retrain all three agents from scratch first (long), then evaluate them.
+    #[arg(long)]
+    pub train: bool,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Where checkpoints are read from (and written with --train).
+    #[arg(long, default_value = "checkpoints")]
+    pub checkpoints: PathBuf,
+    /// Where the table, JSON and charts go.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Fixed starts per scenario.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// With --train: steps for UR5e, Panda and the fine-tuning.
+    #[arg(long, default_value_t = 150_000)]
+    pub ur5e_steps: u64,
+    #[arg(long, default_value_t = 150_000)]
+    pub panda_steps: u64,
+    #[arg(long, default_value_t = 50_000)]
+    pub finetune_steps: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Gradient steps timed.
+    #[arg(long, default_value_t = 200)]
+    pub gradient_steps: usize,
+    /// Environment learning steps timed per robot.
+    #[arg(long, default_value_t = 2000)]
+    pub env_steps: usize,
+    /// Training steps timed per robot (end to end, after warm-up).
+    #[arg(long, default_value_t = 1500)]
+    pub train_steps: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct PendulumArgs {
+    #[arg(long, default_value_t = 20_000)]
+    pub steps: u64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+fn task_config(path: &Option<PathBuf>) -> Result<TaskConfig> {
+    let path = path.clone().unwrap_or_else(TaskConfig::default_path);
+    Ok(TaskConfig::load(&path)?)
+}
+
+fn sac_config(path: &Option<PathBuf>) -> Result<SacConfig> {
+    let path = path.clone().unwrap_or_else(|| project_root().join("configs/sac.toml"));
+    Ok(SacConfig::load(&path)?)
+}
+
+fn default_out(args: &TrainArgs) -> PathBuf {
+    let name = match &args.init {
+        Some(init) => format!(
+            "{}_from_{}.mpk",
+            args.robot,
+            init.file_stem().and_then(|s| s.to_str()).unwrap_or("init")
+        ),
+        None => format!("{}.mpk", args.robot),
+    };
+    project_root().join("runs").join(name)
+}
+
+fn run_train(args: &TrainArgs) -> Result<()> {
+    let task = task_config(&args.task)?;
+    let sac = sac_config(&args.config)?;
+    let mut env = PegInHoleEnv::by_name(&args.robot, task.clone())?;
+    let out = args.out.clone().unwrap_or_else(|| default_out(args));
+    if let Some(init) = &args.init
+        && !init.is_file()
+    {
+        bail!("--init checkpoint {} not found", init.display());
+    }
+    if !args.resume && args.init.is_none() && out.exists() {
+        bail!(
+            "{} exists: pass --resume to continue it, or choose another --out",
+            out.display()
+        );
+    }
+    let mut opts = TrainOptions::new(args.steps, args.seed);
+    opts.out = Some(out.clone());
+    opts.eval_every = args.eval_every;
+    opts.eval_episodes = args.eval_episodes;
+    opts.checkpoint_every = args.checkpoint_every;
+    opts.init = args.init.clone();
+    opts.keep_optimizer = args.keep_optimizer;
+    opts.resume = args.resume;
+    opts.env_name = args.robot.clone();
+    opts.task_config = toml::to_string(&task).context("serialize task config")?;
+    opts.progress = !args.quiet;
+    let summary = train(&mut env, &sac, &opts)?;
+    let e = &summary.final_eval;
+    println!(
+        "trained {} for {} steps ({} this run, {:.0} steps/s): eval success {:.1}% over {} starts, mean steps {:.1}; checkpoint {}",
+        args.robot,
+        summary.steps,
+        summary.run_steps,
+        summary.steps_per_second,
+        e.success_rate_pct,
+        e.episodes,
+        e.mean_steps,
+        out.display()
+    );
+    Ok(())
+}
+
+/// Evaluate one policy on one robot.
+fn evaluate_policy(robot: &str, policy: PolicyKind, model: Option<&Path>, episodes: usize, task: TaskConfig) -> Result<EvalReport> {
+    Ok(match policy {
+        PolicyKind::Model => {
+            let default = project_root().join("checkpoints").join(format!("{robot}.mpk"));
+            scenarios::evaluate_model(robot, model.unwrap_or(&default), episodes, &task)?
+        }
+        PolicyKind::Scripted => scenarios::evaluate_script(robot, true, episodes, &task)?,
+        PolicyKind::Straight => scenarios::evaluate_script(robot, false, episodes, &task)?,
+    })
+}
+
+pub fn print_report(title: &str, r: &EvalReport) {
+    println!("{title}");
+    println!(
+        "  success {:.1}% ({}/{})   mean steps {:.1} (successful: {})",
+        r.success_rate_pct,
+        r.successes,
+        r.episodes,
+        r.mean_steps,
+        r.mean_steps_success.map_or("-".into(), |v| format!("{v:.1}"))
+    );
+    println!(
+        "  collisions {}   timeouts {}   unstable {}   peak force mean {:.1} N, max {:.1} N   return {:.1} ± {:.1}",
+        r.collisions, r.timeouts, r.unstable, r.mean_peak_force, r.max_peak_force, r.mean_return, r.std_return
+    );
+}
+
+fn run_eval(args: &EvalArgs) -> Result<()> {
+    RobotProfile::by_name(&args.robot)?;
+    let task = task_config(&args.task)?;
+    let r = evaluate_policy(&args.robot, args.policy, args.model.as_deref(), args.episodes, task)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        let what = match args.policy {
+            PolicyKind::Model => format!(
+                "model {}",
+                args.model
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from(format!("checkpoints/{}.mpk", args.robot)))
+                    .display()
+            ),
+            PolicyKind::Scripted => "scripted spiral search".into(),
+            PolicyKind::Straight => "straight descent".into(),
+        };
+        print_report(&format!("{} on {}, {} fixed starts", what, args.robot, r.episodes), &r);
+    }
+    Ok(())
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Train(a) => run_train(&a),
+        Command::Eval(a) => run_eval(&a),
+        Command::Study(a) => scenarios::run_study(&scenarios::StudyOptions {
+            train: a.train,
+            seed: a.seed,
+            checkpoints: a.checkpoints,
+            out: a.out,
+            episodes: a.episodes,
+            ur5e_steps: a.ur5e_steps,
+            panda_steps: a.panda_steps,
+            finetune_steps: a.finetune_steps,
+        })
+        .map(|_| ())
+        .map_err(Into::into),
+        Command::Bench(a) => bench::run_bench(a.gradient_steps, a.env_steps, a.train_steps)
+            .map(|_| ())
+            .map_err(Into::into),
+        Command::Pendulum(a) => {
+            let r = pegrl::classic::pendulum_benchmark(a.steps, a.seed)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,238 @@
+//! The paper's Table 1 scenarios on the shipped checkpoints, beside the scripted baseline:
+//! evaluation, the terminal and Markdown table, JSON, and the two charts.
+//!
+//! 1 UR5e model on UR5e, 2 Panda model on Panda, 3 UR5e model on Panda (zero-shot),
+//! 4 Panda model on UR5e (zero-shot), 5 UR5e model fine-tuned on Panda, tested on Panda.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::config::{TaskConfig, project_root};
+use crate::error::{Error, Result};
+use crate::sac::{Backend, LoadOptions, SacAgent, SacConfig};
+use crate::sim::PegInHoleEnv;
+use crate::sim::controller::ACTION_SIZE;
+use crate::sim::scripted::ScriptedPolicy;
+use crate::sim::task::OBSERVATION_SIZE;
+use crate::study::eval::{Deterministic, EvalReport, evaluate};
+use crate::study::plots::{self, ScenarioBar};
+use crate::study::train::{TrainOptions, train};
+
+/// Checkpoint file names inside the checkpoints folder.
+pub const UR5E_MODEL: &str = "ur5e.mpk";
+pub const PANDA_MODEL: &str = "panda.mpk";
+pub const FINETUNED_MODEL: &str = "panda_from_ur5e.mpk";
+
+/// One row of the paper's Table 1.
+#[derive(Debug, Clone, Serialize)]
+pub struct Scenario {
+    pub id: u8,
+    pub name: &'static str,
+    /// Checkpoint file (in the checkpoints folder).
+    pub model: &'static str,
+    /// Robot it is tested on.
+    pub robot: &'static str,
+    pub paper_success_pct: Option<f64>,
+    pub paper_mean_steps: Option<f64>,
+}
+
+/// The five scenarios with the paper's figures (scenario 4: "lower than 1" %, no steps given).
+pub fn scenarios() -> Vec<Scenario> {
+    vec![
+        Scenario { id: 1, name: "UR5e model on UR5e", model: UR5E_MODEL, robot: "ur5e", paper_success_pct: Some(100.0), paper_mean_steps: Some(126.0) },
+        Scenario { id: 2, name: "Panda model on Panda", model: PANDA_MODEL, robot: "panda", paper_success_pct: Some(97.98), paper_mean_steps: Some(117.0) },
+        Scenario { id: 3, name: "UR5e model on Panda, zero-shot", model: UR5E_MODEL, robot: "panda", paper_success_pct: Some(78.79), paper_mean_steps: Some(170.0) },
+        Scenario { id: 4, name: "Panda model on UR5e, zero-shot", model: PANDA_MODEL, robot: "ur5e", paper_success_pct: Some(1.0), paper_mean_steps: None },
+        Scenario { id: 5, name: "UR5e model fine-tuned on Panda", model: FINETUNED_MODEL, robot: "panda", paper_success_pct: Some(97.98), paper_mean_steps: Some(135.0) },
+    ]
+}
+
+/// Load a checkpoint for acting on the peg-in-hole task (sizes checked before loading).
+pub fn load_agent(path: &Path) -> Result<SacAgent<Backend>> {
+    if !path.is_file() {
+        return Err(Error::Checkpoint { path: path.to_path_buf(), message: "not found".into() });
+    }
+    let (agent, _meta) = SacAgent::<Backend>::load(
+        path,
+        &Default::default(),
+        &LoadOptions {
+            expect_observation_size: Some(OBSERVATION_SIZE),
+            expect_action_size: Some(ACTION_SIZE),
+            keep_optimizer: false,
+            seed: 0,
+        },
+    )?;
+    Ok(agent)
+}
+
+/// Deterministic evaluation of a checkpoint on a robot over the first `episodes` fixed starts.
+pub fn evaluate_model(robot: &str, model: &Path, episodes: usize, task: &TaskConfig) -> Result<EvalReport> {
+    let mut agent = load_agent(model)?;
+    let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
+    evaluate(&mut env, &mut Deterministic(&mut agent), episodes)
+}
+
+/// The scripted spiral search (or, with `search = false`, the straight descent).
+pub fn evaluate_script(robot: &str, search: bool, episodes: usize, task: &TaskConfig) -> Result<EvalReport> {
+    let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
+    let mut policy = if search { ScriptedPolicy::spiral(task) } else { ScriptedPolicy::straight(task) };
+    evaluate(&mut env, &mut policy, episodes)
+}
+
+/// One evaluated row of the study.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyRow {
+    pub scenario: Option<Scenario>,
+    pub label: String,
+    pub robot: String,
+    pub report: EvalReport,
+}
+
+/// Options of `pegrl study`.
+#[derive(Debug, Clone)]
+pub struct StudyOptions {
+    pub train: bool,
+    pub seed: u64,
+    pub checkpoints: PathBuf,
+    pub out: PathBuf,
+    pub episodes: usize,
+    pub ur5e_steps: u64,
+    pub panda_steps: u64,
+    pub finetune_steps: u64,
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("–".into(), |x| format!("{x:.digits$}"))
+}
+
+/// The Markdown table of the study.
+pub fn markdown_table(rows: &[StudyRow]) -> String {
+    let mut s = String::from(
+        "| # | scenario | success % | mean steps | mean steps (successful) | peak force mean / max (N) | collisions | timeouts | paper success % | paper mean steps |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let e = &r.report;
+        let (id, paper_s, paper_m) = match &r.scenario {
+            Some(sc) => (sc.id.to_string(), sc.paper_success_pct, sc.paper_mean_steps),
+            None => ("–".into(), None, None),
+        };
+        let paper_s = match (&r.scenario, paper_s) {
+            (Some(sc), Some(_)) if sc.id == 4 => "< 1".to_string(),
+            (_, v) => fmt_opt(v, 2),
+        };
+        s += &format!(
+            "| {id} | {} | {:.0} | {:.1} | {} | {:.1} / {:.1} | {} | {} | {paper_s} | {} |\n",
+            r.label,
+            e.success_rate_pct,
+            e.mean_steps,
+            fmt_opt(e.mean_steps_success, 1),
+            e.mean_peak_force,
+            e.max_peak_force,
+            e.collisions,
+            e.timeouts,
+            fmt_opt(paper_m, 0),
+        );
+    }
+    s
+}
+
+fn train_agent(robot: &str, steps: u64, seed: u64, out: &Path, init: Option<&Path>, task: &TaskConfig) -> Result<()> {
+    let sac = SacConfig::load(&project_root().join("configs/sac.toml"))?;
+    let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
+    let mut opts = TrainOptions::new(steps, seed);
+    opts.out = Some(out.to_path_buf());
+    opts.init = init.map(Path::to_path_buf);
+    opts.eval_every = 10_000;
+    opts.eval_episodes = 20;
+    opts.checkpoint_every = 5_000;
+    opts.env_name = robot.to_string();
+    opts.task_config = toml::to_string(task).unwrap_or_default();
+    opts.resume = out.exists() && init.is_none();
+    eprintln!("training {robot} for {steps} steps → {}", out.display());
+    train(&mut env, &sac, &opts)?;
+    Ok(())
+}
+
+/// `pegrl study`: evaluate (optionally retrain first) and write the report.
+pub fn run_study(opts: &StudyOptions) -> Result<Vec<StudyRow>> {
+    let task = TaskConfig::load(&TaskConfig::default_path())?;
+    let ck = |name: &str| opts.checkpoints.join(name);
+    if opts.train {
+        std::fs::create_dir_all(&opts.checkpoints).map_err(|source| Error::Io { path: opts.checkpoints.clone(), source })?;
+        train_agent("ur5e", opts.ur5e_steps, opts.seed, &ck(UR5E_MODEL), None, &task)?;
+        train_agent("panda", opts.panda_steps, opts.seed, &ck(PANDA_MODEL), None, &task)?;
+        train_agent("panda", opts.finetune_steps, opts.seed, &ck(FINETUNED_MODEL), Some(&ck(UR5E_MODEL)), &task)?;
+    }
+    let mut rows = Vec::new();
+    for sc in scenarios() {
+        eprintln!("scenario {}: {}", sc.id, sc.name);
+        let report = evaluate_model(sc.robot, &ck(sc.model), opts.episodes, &task)?;
+        rows.push(StudyRow { label: sc.name.to_string(), robot: sc.robot.to_string(), scenario: Some(sc), report });
+    }
+    for robot in ["ur5e", "panda"] {
+        eprintln!("scripted spiral search on {robot}");
+        let report = evaluate_script(robot, true, opts.episodes, &task)?;
+        let label = format!("scripted search on {}", if robot == "ur5e" { "UR5e" } else { "Panda" });
+        rows.push(StudyRow { scenario: None, label, robot: robot.to_string(), report });
+    }
+    write_report(&opts.out, &opts.checkpoints, &rows)?;
+    Ok(rows)
+}
+
+/// Table (stdout + Markdown), JSON and both charts into `out`.
+pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result<()> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    };
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let table = markdown_table(rows);
+    println!("{table}");
+    let md = out.join("study.md");
+    std::fs::write(&md, &table).map_err(io(&md))?;
+    let json = out.join("study.json");
+    let text = serde_json::to_string_pretty(rows).map_err(|e| Error::Invalid(e.to_string()))?;
+    std::fs::write(&json, text).map_err(io(&json))?;
+    let bars: Vec<ScenarioBar> = rows
+        .iter()
+        .map(|r| ScenarioBar {
+            label: match &r.scenario {
+                Some(sc) => format!("{}: {}", sc.id, short_label(sc.id)),
+                None => format!("script {}", r.robot),
+            },
+            success_pct: r.report.success_rate_pct,
+            mean_steps: r.report.mean_steps,
+            paper_success_pct: r.scenario.as_ref().and_then(|s| s.paper_success_pct),
+            paper_mean_steps: r.scenario.as_ref().and_then(|s| s.paper_mean_steps),
+        })
+        .collect();
+    plots::scenario_bars(&out.join("scenarios.png"), &bars)?;
+    let mut curves = Vec::new();
+    for (file, label) in [
+        (UR5E_MODEL, "UR5e from scratch"),
+        (PANDA_MODEL, "Panda from scratch"),
+        (FINETUNED_MODEL, "Panda fine-tuned from UR5e"),
+    ] {
+        let csv = checkpoints.join(file).with_extension("csv");
+        if csv.is_file() {
+            curves.push(plots::read_training_csv(&csv, label)?);
+        } else {
+            eprintln!("no training log {} (curve skipped)", csv.display());
+        }
+    }
+    plots::training_curves(&out.join("training_curves.png"), &curves)?;
+    eprintln!("wrote {}, {}, scenarios.png and training_curves.png in {}", md.display(), json.display(), out.display());
+    Ok(())
+}
+
+fn short_label(id: u8) -> &'static str {
+    match id {
+        1 => "UR5e→UR5e",
+        2 => "Panda→Panda",
+        3 => "UR5e→Panda 0-shot",
+        4 => "Panda→UR5e 0-shot",
+        _ => "UR5e→Panda tuned",
+    }
+}
