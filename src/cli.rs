@@ -12,7 +12,9 @@ use pegrl::sac::SacConfig;
 use pegrl::sim::PegInHoleEnv;
 use pegrl::study::eval::EvalReport;
 use pegrl::study::train::{TrainOptions, train};
-use pegrl::study::{bench, scenarios};
+use pegrl::sim::scripted::ScriptedPolicy;
+use pegrl::study::eval::Deterministic;
+use pegrl::study::{bench, scenarios, trace};
 
 #[derive(Debug, Parser)]
 #[command(name = "pegrl", version, about = "SAC peg-in-hole insertion through a hybrid motion/force controller on simulated UR5e and Panda, with cross-robot transfer")]
@@ -31,6 +33,8 @@ pub enum Command {
     Study(StudyArgs),
     /// Performance figures: SAC gradient step, environment overhead, training steps/s.
     Bench(BenchArgs),
+    /// Record one episode step by step as CSV (tip, goal, force, moment, action, reward).
+    Trace(TraceArgs),
     /// Learner sanity check on Pendulum (RL Zoo reports −157 ± 89 after 20k steps).
     Pendulum(PendulumArgs),
 }
@@ -142,6 +146,25 @@ pub struct BenchArgs {
     /// Training steps timed per robot (end to end, after warm-up).
     #[arg(long, default_value_t = 1500)]
     pub train_steps: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct TraceArgs {
+    #[arg(long, default_value = "ur5e")]
+    pub robot: String,
+    /// Checkpoint [default: checkpoints/<robot>.mpk].
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = PolicyKind::Model)]
+    pub policy: PolicyKind,
+    /// Index of the fixed evaluation start.
+    #[arg(long, default_value_t = 0)]
+    pub start: usize,
+    /// CSV file to write [default: stdout].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub task: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -268,6 +291,25 @@ fn run_eval(args: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
+fn run_trace(args: &TraceArgs) -> Result<()> {
+    let task = task_config(&args.task)?;
+    let mut env = PegInHoleEnv::by_name(&args.robot, task.clone())?;
+    let csv = match args.policy {
+        PolicyKind::Model => {
+            let default = project_root().join("checkpoints").join(format!("{}.mpk", args.robot));
+            let mut agent = scenarios::load_agent(args.model.as_deref().unwrap_or(&default))?;
+            trace::trace_episode(&mut env, &mut Deterministic(&mut agent), args.start)?
+        }
+        PolicyKind::Scripted => trace::trace_episode(&mut env, &mut ScriptedPolicy::spiral(&task), args.start)?,
+        PolicyKind::Straight => trace::trace_episode(&mut env, &mut ScriptedPolicy::straight(&task), args.start)?,
+    };
+    match &args.out {
+        Some(path) => trace::write_trace(path, &csv)?,
+        None => print!("{csv}"),
+    }
+    Ok(())
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Train(a) => run_train(&a),
@@ -287,6 +329,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => bench::run_bench(a.gradient_steps, a.env_steps, a.train_steps)
             .map(|_| ())
             .map_err(Into::into),
+        Command::Trace(a) => run_trace(&a),
         Command::Pendulum(a) => {
             let r = pegrl::classic::pendulum_benchmark(a.steps, a.seed)?;
             println!("{}", serde_json::to_string_pretty(&r)?);

@@ -5,4 +5,5 @@ pub mod bench;
 pub mod eval;
 pub mod plots;
 pub mod scenarios;
+pub mod trace;
 pub mod train;
