@@ -10,14 +10,18 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use pegrl::config::{RobotProfile, TaskConfig, project_root};
 use pegrl::sac::SacConfig;
 use pegrl::sim::PegInHoleEnv;
-use pegrl::study::eval::EvalReport;
-use pegrl::study::train::{TrainOptions, train};
 use pegrl::sim::scripted::ScriptedPolicy;
 use pegrl::study::eval::Deterministic;
+use pegrl::study::eval::EvalReport;
+use pegrl::study::train::{TrainOptions, train};
 use pegrl::study::{bench, scenarios, trace};
 
 #[derive(Debug, Parser)]
-#[command(name = "pegrl", version, about = "SAC peg-in-hole insertion through a hybrid motion/force controller on simulated UR5e and Panda, with cross-robot transfer")]
+#[command(
+    name = "pegrl",
+    version,
+    about = "SAC peg-in-hole insertion through a hybrid motion/force controller on simulated UR5e and Panda, with cross-robot transfer"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -181,7 +185,9 @@ fn task_config(path: &Option<PathBuf>) -> Result<TaskConfig> {
 }
 
 fn sac_config(path: &Option<PathBuf>) -> Result<SacConfig> {
-    let path = path.clone().unwrap_or_else(|| project_root().join("configs/sac.toml"));
+    let path = path
+        .clone()
+        .unwrap_or_else(|| project_root().join("configs/sac.toml"));
     Ok(SacConfig::load(&path)?)
 }
 
@@ -241,10 +247,18 @@ fn run_train(args: &TrainArgs) -> Result<()> {
 }
 
 /// Evaluate one policy on one robot.
-fn evaluate_policy(robot: &str, policy: PolicyKind, model: Option<&Path>, episodes: usize, task: TaskConfig) -> Result<EvalReport> {
+fn evaluate_policy(
+    robot: &str,
+    policy: PolicyKind,
+    model: Option<&Path>,
+    episodes: usize,
+    task: TaskConfig,
+) -> Result<EvalReport> {
     Ok(match policy {
         PolicyKind::Model => {
-            let default = project_root().join("checkpoints").join(format!("{robot}.mpk"));
+            let default = project_root()
+                .join("checkpoints")
+                .join(format!("{robot}.mpk"));
             scenarios::evaluate_model(robot, model.unwrap_or(&default), episodes, &task)?
         }
         PolicyKind::Scripted => scenarios::evaluate_script(robot, true, episodes, &task)?,
@@ -260,18 +274,31 @@ pub fn print_report(title: &str, r: &EvalReport) {
         r.successes,
         r.episodes,
         r.mean_steps,
-        r.mean_steps_success.map_or("-".into(), |v| format!("{v:.1}"))
+        r.mean_steps_success
+            .map_or("-".into(), |v| format!("{v:.1}"))
     );
     println!(
         "  collisions {}   timeouts {}   unstable {}   peak force mean {:.1} N, max {:.1} N   return {:.1} ± {:.1}",
-        r.collisions, r.timeouts, r.unstable, r.mean_peak_force, r.max_peak_force, r.mean_return, r.std_return
+        r.collisions,
+        r.timeouts,
+        r.unstable,
+        r.mean_peak_force,
+        r.max_peak_force,
+        r.mean_return,
+        r.std_return
     );
 }
 
 fn run_eval(args: &EvalArgs) -> Result<()> {
     RobotProfile::by_name(&args.robot)?;
     let task = task_config(&args.task)?;
-    let r = evaluate_policy(&args.robot, args.policy, args.model.as_deref(), args.episodes, task)?;
+    let r = evaluate_policy(
+        &args.robot,
+        args.policy,
+        args.model.as_deref(),
+        args.episodes,
+        task,
+    )?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
@@ -286,7 +313,10 @@ fn run_eval(args: &EvalArgs) -> Result<()> {
             PolicyKind::Scripted => "scripted spiral search".into(),
             PolicyKind::Straight => "straight descent".into(),
         };
-        print_report(&format!("{} on {}, {} fixed starts", what, args.robot, r.episodes), &r);
+        print_report(
+            &format!("{} on {}, {} fixed starts", what, args.robot, r.episodes),
+            &r,
+        );
     }
     Ok(())
 }
@@ -296,12 +326,18 @@ fn run_trace(args: &TraceArgs) -> Result<()> {
     let mut env = PegInHoleEnv::by_name(&args.robot, task.clone())?;
     let csv = match args.policy {
         PolicyKind::Model => {
-            let default = project_root().join("checkpoints").join(format!("{}.mpk", args.robot));
+            let default = project_root()
+                .join("checkpoints")
+                .join(format!("{}.mpk", args.robot));
             let mut agent = scenarios::load_agent(args.model.as_deref().unwrap_or(&default))?;
             trace::trace_episode(&mut env, &mut Deterministic(&mut agent), args.start)?
         }
-        PolicyKind::Scripted => trace::trace_episode(&mut env, &mut ScriptedPolicy::spiral(&task), args.start)?,
-        PolicyKind::Straight => trace::trace_episode(&mut env, &mut ScriptedPolicy::straight(&task), args.start)?,
+        PolicyKind::Scripted => {
+            trace::trace_episode(&mut env, &mut ScriptedPolicy::spiral(&task), args.start)?
+        }
+        PolicyKind::Straight => {
+            trace::trace_episode(&mut env, &mut ScriptedPolicy::straight(&task), args.start)?
+        }
     };
     match &args.out {
         Some(path) => trace::write_trace(path, &csv)?,

@@ -75,7 +75,9 @@ pub struct RobotProfile {
 impl RobotProfile {
     /// The profile file of a robot by name, e.g. `ur5e` → `configs/robots/ur5e.toml`.
     pub fn path_for(name: &str) -> PathBuf {
-        project_root().join("configs/robots").join(format!("{name}.toml"))
+        project_root()
+            .join("configs/robots")
+            .join(format!("{name}.toml"))
     }
 
     /// Names of the robots that have a profile.
@@ -85,7 +87,8 @@ impl RobotProfile {
                 dir.filter_map(|e| e.ok())
                     .filter_map(|e| {
                         let p = e.path();
-                        (p.extension()? == "toml").then(|| p.file_stem()?.to_str().map(String::from))?
+                        (p.extension()? == "toml")
+                            .then(|| p.file_stem()?.to_str().map(String::from))?
                     })
                     .collect()
             })
@@ -299,7 +302,9 @@ impl TaskConfig {
 
     pub fn validate(&self, path: &Path) -> Result<()> {
         let pos = |v: f64, name: &str| {
-            check(v.is_finite() && v > 0.0, path, || format!("{name} = {v} must be positive"))
+            check(v.is_finite() && v > 0.0, path, || {
+                format!("{name} = {v} must be positive")
+            })
         };
         pos(self.peg.diameter, "peg.diameter")?;
         pos(self.peg.length, "peg.length")?;
@@ -310,21 +315,30 @@ impl TaskConfig {
         check(self.hole.sides >= 8, path, || {
             format!("hole.sides = {} must be at least 8", self.hole.sides)
         })?;
-        check(self.hole.position.iter().all(|v| v.is_finite()), path, || {
-            "hole.position must be finite".into()
-        })?;
+        check(
+            self.hole.position.iter().all(|v| v.is_finite()),
+            path,
+            || "hole.position must be finite".into(),
+        )?;
         pos(self.physics.control_hz, "physics.control_hz")?;
-        check(self.physics.substeps >= 1, path, || "physics.substeps must be ≥ 1".into())?;
+        check(self.physics.substeps >= 1, path, || {
+            "physics.substeps must be ≥ 1".into()
+        })?;
         check(self.physics.ticks_per_step >= 1, path, || {
             "physics.ticks_per_step must be ≥ 1".into()
         })?;
-        check(self.physics.friction >= 0.0, path, || "physics.friction must be ≥ 0".into())?;
+        check(self.physics.friction >= 0.0, path, || {
+            "physics.friction must be ≥ 0".into()
+        })?;
         pos(self.physics.impratio, "physics.impratio")?;
         pos(self.physics.solref[0], "physics.solref[0]")?;
         for (i, &d) in self.controller.delta.iter().enumerate() {
             pos(d, &format!("controller.delta[{i}]"))?;
         }
-        for (name, r) in [("controller.kp_x", self.controller.kp_x), ("controller.kp_f", self.controller.kp_f)] {
+        for (name, r) in [
+            ("controller.kp_x", self.controller.kp_x),
+            ("controller.kp_f", self.controller.kp_f),
+        ] {
             check(r[0] >= 0.0 && r[1] >= r[0], path, || {
                 format!("{name} = {r:?} must be a range [lo, hi] with 0 ≤ lo ≤ hi")
             })?;
@@ -332,19 +346,37 @@ impl TaskConfig {
         check(self.controller.integral_limit >= 0.0, path, || {
             "controller.integral_limit must be ≥ 0".into()
         })?;
-        check(self.controller.force_filter > 0.0 && self.controller.force_filter <= 1.0, path, || {
-            format!("controller.force_filter = {} must be in (0, 1]", self.controller.force_filter)
+        check(
+            self.controller.force_filter > 0.0 && self.controller.force_filter <= 1.0,
+            path,
+            || {
+                format!(
+                    "controller.force_filter = {} must be in (0, 1]",
+                    self.controller.force_filter
+                )
+            },
+        )?;
+        check(self.reward.max_steps >= 1, path, || {
+            "reward.max_steps must be ≥ 1".into()
         })?;
-        check(self.reward.max_steps >= 1, path, || "reward.max_steps must be ≥ 1".into())?;
         pos(self.reward.force_limit, "reward.force_limit")?;
         pos(self.reward.success_depth, "reward.success_depth")?;
         check(self.reward.success_depth < self.hole.depth, path, || {
             "reward.success_depth must be less than hole.depth".into()
         })?;
-        check(self.start.height[0] > 0.0 && self.start.height[1] >= self.start.height[0], path, || {
-            format!("start.height = {:?} must be a positive range", self.start.height)
+        check(
+            self.start.height[0] > 0.0 && self.start.height[1] >= self.start.height[0],
+            path,
+            || {
+                format!(
+                    "start.height = {:?} must be a positive range",
+                    self.start.height
+                )
+            },
+        )?;
+        check(self.start.off_axis >= 0.0, path, || {
+            "start.off_axis must be ≥ 0".into()
         })?;
-        check(self.start.off_axis >= 0.0, path, || "start.off_axis must be ≥ 0".into())?;
         check(self.start.goal_error_radius >= 0.0, path, || {
             "start.goal_error_radius must be ≥ 0".into()
         })?;
@@ -382,10 +414,16 @@ struct EvalStartsFile {
 /// The fixed evaluation starts (`configs/eval_starts.toml`), the same for every scenario.
 pub fn load_eval_starts(path: &Path) -> Result<Vec<EpisodeStart>> {
     let file: EvalStartsFile = parse(path)?;
-    check(!file.start.is_empty(), path, || "no [[start]] entries".into())?;
+    check(!file.start.is_empty(), path, || {
+        "no [[start]] entries".into()
+    })?;
     for (i, s) in file.start.iter().enumerate() {
         check(
-            s.tip.iter().chain(s.goal_error.iter()).all(|v| v.is_finite()) && s.tip[2] > 0.0,
+            s.tip
+                .iter()
+                .chain(s.goal_error.iter())
+                .all(|v| v.is_finite())
+                && s.tip[2] > 0.0,
             path,
             || format!("start {i}: tip must be finite and above the hole"),
         )?;

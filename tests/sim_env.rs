@@ -2,7 +2,7 @@
 //! and failure modes.
 
 use nalgebra::Vector3;
-use pegrl::config::{RobotProfile, TaskConfig, load_eval_starts, default_eval_starts_path};
+use pegrl::config::{RobotProfile, TaskConfig, default_eval_starts_path, load_eval_starts};
 use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::scripted::ScriptedPolicy;
 use pegrl::{Environment, Outcome, Policy};
@@ -60,8 +60,15 @@ fn ik_reaches_targets_across_the_workspace_within_half_a_millimetre() {
                 rng.gen_range(0.0..0.12),
             );
             let (pos, rot) = env.place_tip(&target);
-            assert!(pos < 5e-4, "{robot}: IK missed {target:?} by {:.3} mm", pos * 1e3);
-            assert!(rot < 1e-3, "{robot}: orientation off by {rot} rad at {target:?}");
+            assert!(
+                pos < 5e-4,
+                "{robot}: IK missed {target:?} by {:.3} mm",
+                pos * 1e3
+            );
+            assert!(
+                rot < 1e-3,
+                "{robot}: orientation off by {rot} rad at {target:?}"
+            );
             let q = env.physics().joint_positions();
             for (v, r) in q.iter().zip(env.physics().joint_range()) {
                 assert!(*v >= r[0] && *v <= r[1], "{robot}: joint limit violated");
@@ -75,26 +82,50 @@ fn hole_is_where_the_config_says() {
     for robot in ["ur5e", "panda"] {
         // Straight down onto the true hole axis: the peg enters and reaches the success depth.
         let mut e = env(robot);
-        let start = pegrl::config::EpisodeStart { tip: [0.0, 0.0, 0.01], goal_error: [0.0, 0.0] };
+        let start = pegrl::config::EpisodeStart {
+            tip: [0.0, 0.0, 0.01],
+            goal_error: [0.0, 0.0],
+        };
         e.reset_to_start(&start).unwrap();
         let out = hold(&mut e, Vector3::new(0.0, 0.0, -0.025), 120);
-        assert_eq!(out, Some(Outcome::Success), "{robot}: no insertion on the hole axis");
+        assert_eq!(
+            out,
+            Some(Outcome::Success),
+            "{robot}: no insertion on the hole axis"
+        );
         // 3 mm off the axis the peg lands on the top face (z = 0 in the task frame).
-        let start = pegrl::config::EpisodeStart { tip: [0.003, 0.0, 0.01], goal_error: [0.0, 0.0] };
+        let start = pegrl::config::EpisodeStart {
+            tip: [0.003, 0.0, 0.01],
+            goal_error: [0.0, 0.0],
+        };
         e.reset_to_start(&start).unwrap();
         hold(&mut e, Vector3::new(0.003, 0.0, -0.001), 80);
         let tip = e.tip();
-        assert!(tip.z.abs() < 5e-4, "{robot}: tip should rest on the top face, z = {}", tip.z);
-        assert!(e.force().z < -0.5, "{robot}: pressing down reads F_z < 0, got {}", e.force().z);
+        assert!(
+            tip.z.abs() < 5e-4,
+            "{robot}: tip should rest on the top face, z = {}",
+            tip.z
+        );
+        assert!(
+            e.force().z < -0.5,
+            "{robot}: pressing down reads F_z < 0, got {}",
+            e.force().z
+        );
     }
     // Moving the hole in the config moves it in the simulation.
     let mut moved = task();
     moved.hole.position[0] += 0.01;
     let mut e = PegInHoleEnv::by_name("ur5e", moved).unwrap();
     assert!((e.hole_world().x - (task().hole.position[0] + 0.01)).abs() < 1e-12);
-    let start = pegrl::config::EpisodeStart { tip: [0.0, 0.0, 0.01], goal_error: [0.0, 0.0] };
+    let start = pegrl::config::EpisodeStart {
+        tip: [0.0, 0.0, 0.01],
+        goal_error: [0.0, 0.0],
+    };
     e.reset_to_start(&start).unwrap();
-    assert_eq!(hold(&mut e, Vector3::new(0.0, 0.0, -0.025), 120), Some(Outcome::Success));
+    assert_eq!(
+        hold(&mut e, Vector3::new(0.0, 0.0, -0.025), 120),
+        Some(Outcome::Success)
+    );
 }
 
 #[test]
@@ -103,7 +134,11 @@ fn force_sensor_is_tared_in_free_space() {
         let mut e = env(robot);
         e.reset_eval(0).unwrap();
         let s = e.step(&[0.0; 9]);
-        assert!(e.force().norm() < 0.1, "{robot}: free-space force {} N", e.force().norm());
+        assert!(
+            e.force().norm() < 0.1,
+            "{robot}: free-space force {} N",
+            e.force().norm()
+        );
         assert!(s.outcome.is_none());
     }
 }
@@ -122,8 +157,14 @@ fn scripted_search_inserts_where_straight_descent_fails() {
             ok_straight += (run(&mut e, &mut straight, i).0 == Outcome::Success) as usize;
         }
         // The bars: the search ≥ 90 %, a straight descent ≤ 50 %.
-        assert!(ok_spiral >= 18, "{robot}: spiral search inserted {ok_spiral}/20");
-        assert!(ok_straight <= 10, "{robot}: straight descent inserted {ok_straight}/20: the hole-position error is too small");
+        assert!(
+            ok_spiral >= 18,
+            "{robot}: spiral search inserted {ok_spiral}/20"
+        );
+        assert!(
+            ok_straight <= 10,
+            "{robot}: straight descent inserted {ok_straight}/20: the hole-position error is too small"
+        );
     }
 }
 
@@ -151,7 +192,10 @@ fn same_seed_gives_identical_trajectories() {
     let a = trajectory(11);
     let b = trajectory(11);
     let c = trajectory(12);
-    assert_eq!(a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), b.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    assert_eq!(
+        a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
     assert_ne!(a, c);
 }
 
@@ -179,28 +223,49 @@ fn non_finite_action_ends_the_episode_as_unstable() {
 
 #[test]
 fn bad_inputs_are_clear_errors() {
-    let err = PegInHoleEnv::by_name("kuka", task()).err().unwrap().to_string();
-    assert!(err.contains("unknown robot 'kuka'") && err.contains("ur5e"), "{err}");
+    let err = PegInHoleEnv::by_name("kuka", task())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("unknown robot 'kuka'") && err.contains("ur5e"),
+        "{err}"
+    );
 
     let mut bad = task();
     bad.hole.clearance = -0.001;
-    let err = bad.validate(std::path::Path::new("t.toml")).unwrap_err().to_string();
+    let err = bad
+        .validate(std::path::Path::new("t.toml"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("hole.clearance"), "{err}");
 
-    let err = TaskConfig::from_toml_str("[peg]\ndiameter = 0.02").unwrap_err().to_string();
+    let err = TaskConfig::from_toml_str("[peg]\ndiameter = 0.02")
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("invalid config"), "{err}");
 
     let dir = std::env::temp_dir().join(format!("pegrl-bad-mjcf-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut profile = RobotProfile::by_name("ur5e").unwrap();
     let broken = dir.join("broken.xml");
-    std::fs::write(&broken, "<mujoco><worldbody><body name='a'><site name='flange'/></body></worldbody><oops></mujoco>").unwrap();
+    std::fs::write(
+        &broken,
+        "<mujoco><worldbody><body name='a'><site name='flange'/></body></worldbody><oops></mujoco>",
+    )
+    .unwrap();
     profile.model = broken;
     let starts = load_eval_starts(&default_eval_starts_path()).unwrap();
-    let err = PegInHoleEnv::new(profile.clone(), task(), starts.clone()).err().unwrap().to_string();
+    let err = PegInHoleEnv::new(profile.clone(), task(), starts.clone())
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.starts_with("MuJoCo model"), "{err}");
     profile.model = dir.join("missing.xml");
-    let err = PegInHoleEnv::new(profile, task(), starts).err().unwrap().to_string();
+    let err = PegInHoleEnv::new(profile, task(), starts)
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("missing.xml"), "{err}");
 }
 
@@ -213,14 +278,23 @@ fn moment_about_the_tip_points_toward_the_overhang_when_resting_on_the_rim() {
     // the side is asserted, not the exact angle.)
     for robot in ["ur5e", "panda"] {
         let mut e = env(robot);
-        let start = pegrl::config::EpisodeStart { tip: [0.0016, 0.0, 0.005], goal_error: [0.0, 0.0] };
+        let start = pegrl::config::EpisodeStart {
+            tip: [0.0016, 0.0, 0.005],
+            goal_error: [0.0, 0.0],
+        };
         e.reset_to_start(&start).unwrap();
         hold(&mut e, Vector3::new(0.0016, 0.0, -0.0005), 40);
         let (f, t) = (e.force(), e.torque());
         assert!(f.z < -1.0, "{robot}: pressing, F_z = {}", f.z);
         let centre = Vector3::new(t.y, -t.x, 0.0) / (-f.z);
         let angle = centre.y.atan2(centre.x).to_degrees();
-        assert!(angle.abs() < 80.0, "{robot}: contact centre at {angle:.0}° ({centre:?}), F {f:?}, τ {t:?}");
-        assert!(centre.norm() > 0.002 && centre.norm() < 0.012, "{robot}: contact centre {centre:?}");
+        assert!(
+            angle.abs() < 80.0,
+            "{robot}: contact centre at {angle:.0}° ({centre:?}), F {f:?}, τ {t:?}"
+        );
+        assert!(
+            centre.norm() > 0.002 && centre.norm() < 0.012,
+            "{robot}: contact centre {centre:?}"
+        );
     }
 }

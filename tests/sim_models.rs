@@ -25,10 +25,14 @@ fn check_fk_against_dh(robot: &str) {
         let dh_tip = dh * nalgebra::Point3::new(0.0, 0.0, task.peg.length);
         let tip = physics.tip_position();
         let err_pos = (tip - dh_tip.coords).norm();
-        let err_rot = (physics.peg_rotation() - dh.rotation.to_rotation_matrix().into_inner()).norm();
+        let err_rot =
+            (physics.peg_rotation() - dh.rotation.to_rotation_matrix().into_inner()).norm();
         worst = worst.max(err_pos);
         assert!(err_pos < 1e-3, "{robot} q={q:?}: tip off by {err_pos} m");
-        assert!(err_rot < 1e-6, "{robot} q={q:?}: orientation off by {err_rot}");
+        assert!(
+            err_rot < 1e-6,
+            "{robot} q={q:?}: orientation off by {err_rot}"
+        );
     }
     eprintln!("{robot}: worst FK error {worst:.2e} m over 200 configurations");
 }
@@ -53,7 +57,14 @@ fn models_compile_and_hold_home_for_a_second_without_warnings() {
         physics.bare_steps(steps);
         assert!(!physics.unstable(), "{robot}: warnings or NaN after 1 s");
         let q = physics.joint_positions();
-        let drift: f64 = q.iter().zip(&profile.home).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        assert!(drift < 1e-3, "{robot}: servos let home drift by {drift} rad");
+        let drift: f64 = q
+            .iter()
+            .zip(&profile.home)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            drift < 1e-3,
+            "{robot}: servos let home drift by {drift} rad"
+        );
     }
 }

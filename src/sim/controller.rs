@@ -58,7 +58,11 @@ impl ActionMap {
 
     /// x̂_a = x_m + Δ ⊙ a_pos; Kp_x, Kp_f affine in a_kx, a_kf.
     pub fn setpoint(&self, action: &[f32], x_m: &Vector3<f64>) -> Setpoint {
-        assert_eq!(action.len(), ACTION_SIZE, "action must have {ACTION_SIZE} components");
+        assert_eq!(
+            action.len(),
+            ACTION_SIZE,
+            "action must have {ACTION_SIZE} components"
+        );
         let a = |i: usize| f64::from(action[i].clamp(-1.0, 1.0));
         let step = Vector3::new(a(0), a(1), a(2)).component_mul(&self.delta);
         Setpoint {
@@ -167,7 +171,11 @@ mod tests {
     }
 
     fn at_rest(position: Vector3<f64>, force: Vector3<f64>) -> Measurement {
-        Measurement { position, velocity: Vector3::zeros(), force }
+        Measurement {
+            position,
+            velocity: Vector3::zeros(),
+            force,
+        }
     }
 
     #[test]
@@ -219,14 +227,31 @@ mod tests {
         let free = c.command(&sp, &at_rest(Vector3::zeros(), Vector3::zeros()), 0.01);
         c.reset();
         // Pressing down on a surface: the peg pushes down, F_m,z < 0.
-        let pressing = c.command(&sp, &at_rest(Vector3::zeros(), Vector3::new(0.0, 0.0, -10.0)), 0.01);
-        assert!(pressing.z > free.z, "command must move up: {} vs {}", pressing.z, free.z);
+        let pressing = c.command(
+            &sp,
+            &at_rest(Vector3::zeros(), Vector3::new(0.0, 0.0, -10.0)),
+            0.01,
+        );
+        assert!(
+            pressing.z > free.z,
+            "command must move up: {} vs {}",
+            pressing.z,
+            free.z
+        );
         c.reset();
-        let harder = c.command(&sp, &at_rest(Vector3::zeros(), Vector3::new(0.0, 0.0, -20.0)), 0.01);
+        let harder = c.command(
+            &sp,
+            &at_rest(Vector3::zeros(), Vector3::new(0.0, 0.0, -20.0)),
+            0.01,
+        );
         assert!(harder.z > pressing.z);
         // Lateral forces do not move the motion-controlled axes.
         c.reset();
-        let side = c.command(&sp, &at_rest(Vector3::zeros(), Vector3::new(30.0, 0.0, 0.0)), 0.01);
+        let side = c.command(
+            &sp,
+            &at_rest(Vector3::zeros(), Vector3::new(30.0, 0.0, 0.0)),
+            0.01,
+        );
         assert_eq!(side.x, free.x);
     }
 

@@ -55,7 +55,11 @@ pub struct PegInHoleEnv {
 }
 
 impl PegInHoleEnv {
-    pub fn new(profile: RobotProfile, task: TaskConfig, eval_starts: Vec<EpisodeStart>) -> Result<Self> {
+    pub fn new(
+        profile: RobotProfile,
+        task: TaskConfig,
+        eval_starts: Vec<EpisodeStart>,
+    ) -> Result<Self> {
         let mut physics = Physics::new(&profile, &task)?;
         let hole_world = Vector3::from(hole_in_world(&profile, &task));
         physics.reset_to(&profile.home);
@@ -64,19 +68,25 @@ impl PegInHoleEnv {
         if home_rotation[(2, 2)] > -0.99 {
             return Err(Error::Model {
                 path: profile.model.clone(),
-                message: "at home the flange z axis must point down (the peg hangs vertically)".into(),
+                message: "at home the flange z axis must point down (the peg hangs vertically)"
+                    .into(),
             });
         }
         // Keep the home orientation, turned about the base axis toward the hole.
         let base = Vector3::from(profile.mount_pos);
         let phi = |p: &Vector3<f64>| (p.y - base.y).atan2(p.x - base.x);
         let yaw = phi(&hole_world) - phi(&home_tip);
-        let desired_rotation = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner() * home_rotation;
+        let desired_rotation =
+            Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner() * home_rotation;
         let action_map = ActionMap::new(&task.controller);
         let controller = HybridController::new(&task.controller);
         let mut env = Self {
             goal_given: task::true_goal(&task),
-            setpoint: Setpoint { target: Vector3::zeros(), kp_x: Vector3::zeros(), kp_f: Vector3::zeros() },
+            setpoint: Setpoint {
+                target: Vector3::zeros(),
+                kp_x: Vector3::zeros(),
+                kp_f: Vector3::zeros(),
+            },
             task,
             physics,
             hole_world,
@@ -172,7 +182,14 @@ impl PegInHoleEnv {
                 break;
             }
             let jac = self.physics.tip_jacobian();
-            let dq = dls_step(&jac, &e, self.profile.ik_damping, &q, &self.profile.home, self.profile.nullspace_gain);
+            let dq = dls_step(
+                &jac,
+                &e,
+                self.profile.ik_damping,
+                &q,
+                &self.profile.home,
+                self.profile.nullspace_gain,
+            );
             for (v, d) in q.iter_mut().zip(dq.iter()) {
                 *v += d.clamp(-0.2, 0.2);
             }
@@ -314,7 +331,14 @@ impl PegInHoleEnv {
         let jac = self.physics.tip_jacobian();
         let e = self.pose_error(&(x_c + self.hole_world));
         let q = self.physics.joint_positions();
-        let dq = dls_step(&jac, &e, self.profile.ik_damping, &q, &self.profile.home, self.profile.nullspace_gain);
+        let dq = dls_step(
+            &jac,
+            &e,
+            self.profile.ik_damping,
+            &q,
+            &self.profile.home,
+            self.profile.nullspace_gain,
+        );
         let mut q_cmd: Vec<f64> = q.iter().zip(dq.iter()).map(|(a, b)| a + b).collect();
         clamp_to_limits(&mut q_cmd, self.physics.joint_range());
         self.physics.set_targets(&q_cmd);
@@ -354,7 +378,10 @@ impl Environment for PegInHoleEnv {
 
     fn reset_eval(&mut self, index: usize) -> Result<Vec<f32>> {
         let start = *self.eval_starts.get(index).ok_or_else(|| {
-            Error::Invalid(format!("evaluation start {index} of {}", self.eval_starts.len()))
+            Error::Invalid(format!(
+                "evaluation start {index} of {}",
+                self.eval_starts.len()
+            ))
         })?;
         self.reset_to_start(&start)
     }
@@ -392,7 +419,11 @@ impl Environment for PegInHoleEnv {
         self.stats.steps += 1;
         self.stats.peak_force = self.stats.peak_force.max(peak);
         let unstable = self.physics.unstable();
-        let observation = if unstable { vec![0.0; OBSERVATION_SIZE] } else { self.observe() };
+        let observation = if unstable {
+            vec![0.0; OBSERVATION_SIZE]
+        } else {
+            self.observe()
+        };
         let tip = self.tip();
         let cfg = &self.task.reward;
         let force_error = Vector3::new(0.0, 0.0, self.task.controller.force_goal) - self.force;
@@ -421,7 +452,10 @@ impl Environment for PegInHoleEnv {
         Step {
             observation,
             reward: reward as f32,
-            terminated: matches!(outcome, Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)),
+            terminated: matches!(
+                outcome,
+                Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
+            ),
             truncated: outcome == Some(Outcome::Timeout),
             outcome,
             peak_force: peak as f32,

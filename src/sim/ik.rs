@@ -91,7 +91,11 @@ mod tests {
         let home = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
         let dq = dls_step(&j, &e, 1e-4, &q, &home, 0.5);
         let task_motion = &j * &dq;
-        assert!(task_motion.norm() < 1e-6, "task moved by {}", task_motion.norm());
+        assert!(
+            task_motion.norm() < 1e-6,
+            "task moved by {}",
+            task_motion.norm()
+        );
         assert!(dq[6] > 0.1, "redundant joint pulled toward home: {}", dq[6]);
     }
 

@@ -94,16 +94,43 @@ mod tests {
         let ur = DhTable {
             convention: DhConvention::Standard,
             rows: vec![
-                DhRow { a: 0.0, d: 0.1625, alpha: FRAC_PI_2 },
-                DhRow { a: -0.425, d: 0.0, alpha: 0.0 },
-                DhRow { a: -0.3922, d: 0.0, alpha: 0.0 },
-                DhRow { a: 0.0, d: 0.1333, alpha: FRAC_PI_2 },
-                DhRow { a: 0.0, d: 0.0997, alpha: -FRAC_PI_2 },
-                DhRow { a: 0.0, d: 0.0996, alpha: 0.0 },
+                DhRow {
+                    a: 0.0,
+                    d: 0.1625,
+                    alpha: FRAC_PI_2,
+                },
+                DhRow {
+                    a: -0.425,
+                    d: 0.0,
+                    alpha: 0.0,
+                },
+                DhRow {
+                    a: -0.3922,
+                    d: 0.0,
+                    alpha: 0.0,
+                },
+                DhRow {
+                    a: 0.0,
+                    d: 0.1333,
+                    alpha: FRAC_PI_2,
+                },
+                DhRow {
+                    a: 0.0,
+                    d: 0.0997,
+                    alpha: -FRAC_PI_2,
+                },
+                DhRow {
+                    a: 0.0,
+                    d: 0.0996,
+                    alpha: 0.0,
+                },
             ],
             flange_d: 0.0,
         };
         let p = ur.forward(&[0.0; 6]).translation.vector;
-        assert!((p - Vector3::new(-0.8172, -0.2329, 0.0628)).norm() < 1e-4, "{p}");
+        assert!(
+            (p - Vector3::new(-0.8172, -0.2329, 0.0628)).norm() < 1e-4,
+            "{p}"
+        );
     }
 }

@@ -48,7 +48,13 @@ pub struct Physics {
     jacr: Vec<f64>,
 }
 
-fn id(model: &MjModel, kind: MjtObjBase, name: &str, what: &str, path: &std::path::Path) -> Result<usize> {
+fn id(
+    model: &MjModel,
+    kind: MjtObjBase,
+    name: &str,
+    what: &str,
+    path: &std::path::Path,
+) -> Result<usize> {
     model.name_to_id(kind, name).ok_or_else(|| Error::Model {
         path: path.to_path_buf(),
         message: format!("no {what} named '{name}'"),
@@ -85,13 +91,37 @@ impl Physics {
             .iter()
             .map(|a| id(&model, MjtObjBase::mjOBJ_ACTUATOR, a, "actuator", path))
             .collect::<Result<Vec<_>>>()?;
-        let tip_site = id(&model, MjtObjBase::mjOBJ_SITE, scene::PEG_TIP_SITE, "site", path)?;
+        let tip_site = id(
+            &model,
+            MjtObjBase::mjOBJ_SITE,
+            scene::PEG_TIP_SITE,
+            "site",
+            path,
+        )?;
         let ft_site = id(&model, MjtObjBase::mjOBJ_SITE, scene::FT_SITE, "site", path)?;
-        let force = id(&model, MjtObjBase::mjOBJ_SENSOR, scene::FT_FORCE_SENSOR, "sensor", path)?;
-        let torque = id(&model, MjtObjBase::mjOBJ_SENSOR, scene::FT_TORQUE_SENSOR, "sensor", path)?;
+        let force = id(
+            &model,
+            MjtObjBase::mjOBJ_SENSOR,
+            scene::FT_FORCE_SENSOR,
+            "sensor",
+            path,
+        )?;
+        let torque = id(
+            &model,
+            MjtObjBase::mjOBJ_SENSOR,
+            scene::FT_TORQUE_SENSOR,
+            "sensor",
+            path,
+        )?;
         let force_adr = model.sensor_adr()[force] as usize;
         let torque_adr = model.sensor_adr()[torque] as usize;
-        let peg_body = id(&model, MjtObjBase::mjOBJ_BODY, scene::PEG_BODY, "body", path)?;
+        let peg_body = id(
+            &model,
+            MjtObjBase::mjOBJ_BODY,
+            scene::PEG_BODY,
+            "body",
+            path,
+        )?;
         let geom_body: Vec<usize> = model.geom_bodyid().iter().map(|&b| b as usize).collect();
         let nv = model.ffi().nv as usize;
         if model.ffi().nv as usize != profile.joints.len() {
@@ -225,7 +255,11 @@ impl Physics {
         let n = self.dof();
         DMatrix::from_fn(6, n, |r, c| {
             let col = self.dof_adr[c];
-            if r < 3 { self.jacp[r * nv + col] } else { self.jacr[(r - 3) * nv + col] }
+            if r < 3 {
+                self.jacp[r * nv + col]
+            } else {
+                self.jacr[(r - 3) * nv + col]
+            }
         })
     }
 
@@ -240,8 +274,16 @@ impl Physics {
     /// flange exerts on the peg, including the peg's weight.
     pub fn ft_world(&self) -> (Vector3<f64>, Vector3<f64>) {
         let s = self.data.sensordata();
-        let f = Vector3::new(s[self.force_adr], s[self.force_adr + 1], s[self.force_adr + 2]);
-        let t = Vector3::new(s[self.torque_adr], s[self.torque_adr + 1], s[self.torque_adr + 2]);
+        let f = Vector3::new(
+            s[self.force_adr],
+            s[self.force_adr + 1],
+            s[self.force_adr + 2],
+        );
+        let t = Vector3::new(
+            s[self.torque_adr],
+            s[self.torque_adr + 1],
+            s[self.torque_adr + 2],
+        );
         let r = self.peg_rotation();
         (r * f, r * t)
     }
@@ -284,6 +326,12 @@ impl Physics {
     /// MuJoCo raised a warning (bad accelerations, solver trouble) or the state is not finite.
     pub fn unstable(&self) -> bool {
         let warned = self.data.ffi().warning.iter().any(|w| w.number > 0);
-        warned || self.data.qpos().iter().chain(self.data.qvel()).any(|v| !v.is_finite())
+        warned
+            || self
+                .data
+                .qpos()
+                .iter()
+                .chain(self.data.qvel())
+                .any(|v| !v.is_finite())
     }
 }

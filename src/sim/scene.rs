@@ -185,7 +185,11 @@ pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Re
         .collect();
     let elem_start = match sites.as_slice() {
         [one] => *one,
-        [] => return Err(err(format!("no <site {name_attr}> (the profile's flange_site)"))),
+        [] => {
+            return Err(err(format!(
+                "no <site {name_attr}> (the profile's flange_site)"
+            )));
+        }
         _ => return Err(err(format!("<site {name_attr}> appears more than once"))),
     };
     let site_end = element_end(&xml, elem_start, "site")
@@ -198,7 +202,11 @@ pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Re
     let m = profile.mount_pos;
     xml.insert_str(
         wb_open_end,
-        &format!("\n<frame pos=\"{}\" euler=\"0 0 {}\">", fmt3(m), profile.mount_yaw),
+        &format!(
+            "\n<frame pos=\"{}\" euler=\"0 0 {}\">",
+            fmt3(m),
+            profile.mount_yaw
+        ),
     );
     let wb_close = find_unique(&xml, "</worldbody>").map_err(|m| err(format!("worldbody: {m}")))?;
     let hole = hole_in_world(profile, task);
@@ -233,9 +241,15 @@ mod tests {
     fn element_end_handles_self_closing_and_paired_tags() {
         let xml = r#"<a><site name="s"/><site name="t">x</site></a>"#;
         let s = xml.find("<site").unwrap();
-        assert_eq!(&xml[s..element_end(xml, s, "site").unwrap()], r#"<site name="s"/>"#);
+        assert_eq!(
+            &xml[s..element_end(xml, s, "site").unwrap()],
+            r#"<site name="s"/>"#
+        );
         let t = xml.rfind("<site").unwrap();
-        assert_eq!(&xml[t..element_end(xml, t, "site").unwrap()], r#"<site name="t">x</site>"#);
+        assert_eq!(
+            &xml[t..element_end(xml, t, "site").unwrap()],
+            r#"<site name="t">x</site>"#
+        );
     }
 
     #[test]

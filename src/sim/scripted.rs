@@ -73,7 +73,10 @@ impl ScriptParams {
     }
 
     pub fn straight() -> Self {
-        Self { search: false, ..Self::spiral() }
+        Self {
+            search: false,
+            ..Self::spiral()
+        }
     }
 }
 
@@ -130,16 +133,13 @@ impl ScriptedPolicy {
         }
         let kx = ActionMap::action_for_gain(self.params.kp_x, self.kp_x_range);
         let kf = ActionMap::action_for_gain(self.params.kp_f, self.kp_f_range);
-        for i in 3..6 {
-            a[i] = kx;
-        }
-        for i in 6..9 {
-            a[i] = kf;
-        }
+        a[3..6].fill(kx);
+        a[6..9].fill(kf);
         if let Some(force_z) = press {
             // Integral press: push deeper while the contact force is below the target.
             let error = self.params.press_force + force_z;
-            self.press_offset = (self.press_offset + self.params.press_gain * error).clamp(0.0, self.delta[2]);
+            self.press_offset =
+                (self.press_offset + self.params.press_gain * error).clamp(0.0, self.delta[2]);
             a[2] = (-self.press_offset / self.delta[2]) as f32;
         }
         a
@@ -178,7 +178,11 @@ impl Policy for ScriptedPolicy {
                     }
                     return self.action(Vector3::new(e.x, e.y, 0.0), Some(force.z));
                 }
-                let rate = if height < p.slow_zone { p.slow_descent } else { p.descent };
+                let rate = if height < p.slow_zone {
+                    p.slow_descent
+                } else {
+                    p.descent
+                };
                 self.action(Vector3::new(e.x, e.y, -rate), None)
             }
             Phase::Search { angle } => {

@@ -64,7 +64,12 @@ pub fn force_from_observation(cfg: &ObservationConfig, obs: &[f32]) -> Vector3<f
 
 /// Dense reward (paper eq. 4, as a cost): −(α₁‖x_g − x_m‖ + α₂‖F_g − F_m‖), with x_g the true
 /// goal point (rewards may use the true hole position; observations may not).
-pub fn dense_reward(cfg: &RewardConfig, goal: &Vector3<f64>, position: &Vector3<f64>, force_error: &Vector3<f64>) -> f64 {
+pub fn dense_reward(
+    cfg: &RewardConfig,
+    goal: &Vector3<f64>,
+    position: &Vector3<f64>,
+    force_error: &Vector3<f64>,
+) -> f64 {
     -(cfg.alpha_position * (goal - position).norm() + cfg.alpha_force * force_error.norm())
 }
 
@@ -110,10 +115,23 @@ mod tests {
     #[test]
     fn dense_reward_is_a_weighted_cost() {
         let t = task();
-        let r = dense_reward(&t.reward, &Vector3::zeros(), &Vector3::new(0.03, 0.0, 0.04), &Vector3::new(0.0, 0.0, -5.0));
+        let r = dense_reward(
+            &t.reward,
+            &Vector3::zeros(),
+            &Vector3::new(0.03, 0.0, 0.04),
+            &Vector3::new(0.0, 0.0, -5.0),
+        );
         let expected = -(t.reward.alpha_position * 0.05 + t.reward.alpha_force * 5.0);
         assert!((r - expected).abs() < 1e-12);
-        assert_eq!(dense_reward(&t.reward, &Vector3::zeros(), &Vector3::zeros(), &Vector3::zeros()), 0.0);
+        assert_eq!(
+            dense_reward(
+                &t.reward,
+                &Vector3::zeros(),
+                &Vector3::zeros(),
+                &Vector3::zeros()
+            ),
+            0.0
+        );
     }
 
     #[test]
@@ -121,8 +139,14 @@ mod tests {
         let t = task();
         let d = t.reward.success_depth;
         assert!(inserted(&t, &Vector3::new(0.0, 0.0, -d - 1e-4)));
-        assert!(!inserted(&t, &Vector3::new(0.0, 0.0, -d + 1e-4)), "not deep enough");
-        assert!(!inserted(&t, &Vector3::new(0.02, 0.0, -d - 0.001)), "outside the hole");
+        assert!(
+            !inserted(&t, &Vector3::new(0.0, 0.0, -d + 1e-4)),
+            "not deep enough"
+        );
+        assert!(
+            !inserted(&t, &Vector3::new(0.02, 0.0, -d - 0.001)),
+            "outside the hole"
+        );
     }
 
     #[test]

@@ -60,7 +60,11 @@ pub fn training_throughput(env: &mut dyn Environment, steps: u64) -> Result<f64>
             buffer.sample_into(cfg.batch_size, &mut rng, &mut batch);
             agent.update(&batch);
         }
-        obs = if s.done() { env.reset(&mut rng)? } else { s.observation };
+        obs = if s.done() {
+            env.reset(&mut rng)?
+        } else {
+            s.observation
+        };
     }
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
@@ -76,7 +80,10 @@ pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> R
         eprintln!("timing {env_steps} environment steps on {robot} …");
         env_reports.push(bench_env(&mut env, env_steps)?);
         eprintln!("timing {train_steps} training steps on {robot} …");
-        train_reports.push((robot.to_string(), training_throughput(&mut env, train_steps)?));
+        train_reports.push((
+            robot.to_string(),
+            training_throughput(&mut env, train_steps)?,
+        ));
     }
     let report = BenchReport {
         gradient_step_ms: grad.as_secs_f64() * 1e3,
@@ -84,11 +91,20 @@ pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> R
         env: env_reports,
         training_steps_per_s: train_reports,
     };
-    println!("SAC gradient step (batch 256, actor 64-64, critics 300-400, obs 24, act 9): median {:.2} ms over {} steps (target ≤ 8 ms)", report.gradient_step_ms, gradient_steps);
-    println!("| robot | env learning step (µs) | bare mj_step × {} (µs) | ratio (target ≤ 1.25) | training steps/s |", report.env.first().map_or(0, |e| e.mj_steps_per_step));
+    println!(
+        "SAC gradient step (batch 256, actor 64-64, critics 300-400, obs 24, act 9): median {:.2} ms over {} steps (target ≤ 8 ms)",
+        report.gradient_step_ms, gradient_steps
+    );
+    println!(
+        "| robot | env learning step (µs) | bare mj_step × {} (µs) | ratio (target ≤ 1.25) | training steps/s |",
+        report.env.first().map_or(0, |e| e.mj_steps_per_step)
+    );
     println!("|---|---|---|---|---|");
     for (e, (_, sps)) in report.env.iter().zip(&report.training_steps_per_s) {
-        println!("| {} | {:.1} | {:.1} | {:.3} | {:.1} |", e.robot, e.env_step_us, e.bare_physics_us, e.ratio, sps);
+        println!(
+            "| {} | {:.1} | {:.1} | {:.3} | {:.1} |",
+            e.robot, e.env_step_us, e.bare_physics_us, e.ratio, sps
+        );
     }
     Ok(report)
 }

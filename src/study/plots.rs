@@ -53,7 +53,11 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
         * 1.15;
     let n = bars.len();
     for (k, panel) in panels.iter().enumerate() {
-        let (title, top) = if k == 0 { ("success rate (%)", 110.0) } else { ("mean steps per episode", max_steps) };
+        let (title, top) = if k == 0 {
+            ("success rate (%)", 110.0)
+        } else {
+            ("mean steps per episode", max_steps)
+        };
         let mut chart = ChartBuilder::on(panel)
             .caption(title, ("sans-serif", 24))
             .margin(12)
@@ -80,32 +84,55 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
             } else {
                 (b.mean_steps, b.paper_mean_steps)
             };
-            let colour = if b.label.contains("script") { SCRIPT } else { OURS };
+            let colour = if b.label.contains("script") {
+                SCRIPT
+            } else {
+                OURS
+            };
             chart
-                .draw_series(std::iter::once(Rectangle::new([(x + 0.12, 0.0), (x + 0.5, ours)], colour.filled())))
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x + 0.12, 0.0), (x + 0.5, ours)],
+                    colour.filled(),
+                )))
                 .map_err(|e| plot_error(path, e))?;
             if let Some(p) = paper {
                 chart
-                    .draw_series(std::iter::once(Rectangle::new([(x + 0.5, 0.0), (x + 0.88, p)], PAPER.filled())))
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x + 0.5, 0.0), (x + 0.88, p)],
+                        PAPER.filled(),
+                    )))
                     .map_err(|e| plot_error(path, e))?;
             }
             chart
-                .draw_series(std::iter::once(Text::new(format!("{ours:.0}"), (x + 0.16, ours + top * 0.01), ("sans-serif", 14))))
+                .draw_series(std::iter::once(Text::new(
+                    format!("{ours:.0}"),
+                    (x + 0.16, ours + top * 0.01),
+                    ("sans-serif", 14),
+                )))
                 .map_err(|e| plot_error(path, e))?;
         }
         if k == 0 {
             chart
-                .draw_series(std::iter::once(Rectangle::new([(0.0, 0.0), (0.0, 0.0)], OURS.filled())))
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(0.0, 0.0), (0.0, 0.0)],
+                    OURS.filled(),
+                )))
                 .map_err(|e| plot_error(path, e))?
                 .label("pegrl")
                 .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], OURS.filled()));
             chart
-                .draw_series(std::iter::once(Rectangle::new([(0.0, 0.0), (0.0, 0.0)], SCRIPT.filled())))
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(0.0, 0.0), (0.0, 0.0)],
+                    SCRIPT.filled(),
+                )))
                 .map_err(|e| plot_error(path, e))?
                 .label("scripted search")
                 .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], SCRIPT.filled()));
             chart
-                .draw_series(std::iter::once(Rectangle::new([(0.0, 0.0), (0.0, 0.0)], PAPER.filled())))
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(0.0, 0.0), (0.0, 0.0)],
+                    PAPER.filled(),
+                )))
                 .map_err(|e| plot_error(path, e))?
                 .label("paper")
                 .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], PAPER.filled()));
@@ -143,10 +170,16 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name);
     let bad = |m: &str| Error::Invalid(format!("{}: {m}", path.display()));
-    let (kind, step) = (col("kind").ok_or_else(|| bad("no `kind` column"))?, col("step").ok_or_else(|| bad("no `step` column"))?);
+    let (kind, step) = (
+        col("kind").ok_or_else(|| bad("no `kind` column"))?,
+        col("step").ok_or_else(|| bad("no `step` column"))?,
+    );
     let ret = col("episode_return").ok_or_else(|| bad("no `episode_return` column"))?;
     let eval = col("eval_success_pct").ok_or_else(|| bad("no `eval_success_pct` column"))?;
-    let mut curve = TrainingCurve { label: label.to_string(), ..Default::default() };
+    let mut curve = TrainingCurve {
+        label: label.to_string(),
+        ..Default::default()
+    };
     for line in lines {
         let f: Vec<&str> = line.split(',').collect();
         let num = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok());
@@ -212,7 +245,10 @@ pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
     let pad = 0.05 * (hi - lo).max(1.0);
     for (k, panel) in panels.iter().enumerate() {
         let (title, y_range) = if k == 0 {
-            ("episode return (moving average of 50)", (lo - pad)..(hi + pad))
+            (
+                "episode return (moving average of 50)",
+                (lo - pad)..(hi + pad),
+            )
         } else {
             ("evaluation success (%)", 0.0..105.0)
         };
@@ -226,13 +262,23 @@ pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
         chart
             .configure_mesh()
             .x_desc("environment steps")
-            .x_label_formatter(&|x| if max_x < 20_000.0 { format!("{:.1}k", x / 1000.0) } else { format!("{:.0}k", x / 1000.0) })
+            .x_label_formatter(&|x| {
+                if max_x < 20_000.0 {
+                    format!("{:.1}k", x / 1000.0)
+                } else {
+                    format!("{:.0}k", x / 1000.0)
+                }
+            })
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(|e| plot_error(path, e))?;
         for (i, c) in curves.iter().enumerate() {
             let colour = CURVE_COLOURS[i % CURVE_COLOURS.len()];
-            let pts = if k == 0 { smooth(&c.returns, 50) } else { c.eval_success.clone() };
+            let pts = if k == 0 {
+                smooth(&c.returns, 50)
+            } else {
+                c.eval_success.clone()
+            };
             if k == 1 {
                 chart
                     .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
@@ -242,7 +288,9 @@ pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
                 .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
                 .map_err(|e| plot_error(path, e))?
                 .label(c.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+                });
         }
         chart
             .configure_series_labels()
@@ -263,7 +311,9 @@ mod tests {
 
     #[test]
     fn moving_average_smooths_and_keeps_length() {
-        let pts: Vec<(f64, f64)> = (0..10).map(|i| (i as f64, if i % 2 == 0 { 0.0 } else { 2.0 })).collect();
+        let pts: Vec<(f64, f64)> = (0..10)
+            .map(|i| (i as f64, if i % 2 == 0 { 0.0 } else { 2.0 }))
+            .collect();
         let s = smooth(&pts, 2);
         assert_eq!(s.len(), 10);
         assert!(s[5..].iter().all(|p| (p.1 - 1.0).abs() < 1e-12));

@@ -40,18 +40,56 @@ pub struct Scenario {
 /// The five scenarios with the paper's figures (scenario 4: "lower than 1" %, no steps given).
 pub fn scenarios() -> Vec<Scenario> {
     vec![
-        Scenario { id: 1, name: "UR5e model on UR5e", model: UR5E_MODEL, robot: "ur5e", paper_success_pct: Some(100.0), paper_mean_steps: Some(126.0) },
-        Scenario { id: 2, name: "Panda model on Panda", model: PANDA_MODEL, robot: "panda", paper_success_pct: Some(97.98), paper_mean_steps: Some(117.0) },
-        Scenario { id: 3, name: "UR5e model on Panda, zero-shot", model: UR5E_MODEL, robot: "panda", paper_success_pct: Some(78.79), paper_mean_steps: Some(170.0) },
-        Scenario { id: 4, name: "Panda model on UR5e, zero-shot", model: PANDA_MODEL, robot: "ur5e", paper_success_pct: Some(1.0), paper_mean_steps: None },
-        Scenario { id: 5, name: "UR5e model fine-tuned on Panda", model: FINETUNED_MODEL, robot: "panda", paper_success_pct: Some(97.98), paper_mean_steps: Some(135.0) },
+        Scenario {
+            id: 1,
+            name: "UR5e model on UR5e",
+            model: UR5E_MODEL,
+            robot: "ur5e",
+            paper_success_pct: Some(100.0),
+            paper_mean_steps: Some(126.0),
+        },
+        Scenario {
+            id: 2,
+            name: "Panda model on Panda",
+            model: PANDA_MODEL,
+            robot: "panda",
+            paper_success_pct: Some(97.98),
+            paper_mean_steps: Some(117.0),
+        },
+        Scenario {
+            id: 3,
+            name: "UR5e model on Panda, zero-shot",
+            model: UR5E_MODEL,
+            robot: "panda",
+            paper_success_pct: Some(78.79),
+            paper_mean_steps: Some(170.0),
+        },
+        Scenario {
+            id: 4,
+            name: "Panda model on UR5e, zero-shot",
+            model: PANDA_MODEL,
+            robot: "ur5e",
+            paper_success_pct: Some(1.0),
+            paper_mean_steps: None,
+        },
+        Scenario {
+            id: 5,
+            name: "UR5e model fine-tuned on Panda",
+            model: FINETUNED_MODEL,
+            robot: "panda",
+            paper_success_pct: Some(97.98),
+            paper_mean_steps: Some(135.0),
+        },
     ]
 }
 
 /// Load a checkpoint for acting on the peg-in-hole task (sizes checked before loading).
 pub fn load_agent(path: &Path) -> Result<SacAgent<Backend>> {
     if !path.is_file() {
-        return Err(Error::Checkpoint { path: path.to_path_buf(), message: "not found".into() });
+        return Err(Error::Checkpoint {
+            path: path.to_path_buf(),
+            message: "not found".into(),
+        });
     }
     let (agent, _meta) = SacAgent::<Backend>::load(
         path,
@@ -67,16 +105,30 @@ pub fn load_agent(path: &Path) -> Result<SacAgent<Backend>> {
 }
 
 /// Deterministic evaluation of a checkpoint on a robot over the first `episodes` fixed starts.
-pub fn evaluate_model(robot: &str, model: &Path, episodes: usize, task: &TaskConfig) -> Result<EvalReport> {
+pub fn evaluate_model(
+    robot: &str,
+    model: &Path,
+    episodes: usize,
+    task: &TaskConfig,
+) -> Result<EvalReport> {
     let mut agent = load_agent(model)?;
     let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
     evaluate(&mut env, &mut Deterministic(&mut agent), episodes)
 }
 
 /// The scripted spiral search (or, with `search = false`, the straight descent).
-pub fn evaluate_script(robot: &str, search: bool, episodes: usize, task: &TaskConfig) -> Result<EvalReport> {
+pub fn evaluate_script(
+    robot: &str,
+    search: bool,
+    episodes: usize,
+    task: &TaskConfig,
+) -> Result<EvalReport> {
     let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
-    let mut policy = if search { ScriptedPolicy::spiral(task) } else { ScriptedPolicy::straight(task) };
+    let mut policy = if search {
+        ScriptedPolicy::spiral(task)
+    } else {
+        ScriptedPolicy::straight(task)
+    };
     evaluate(&mut env, &mut policy, episodes)
 }
 
@@ -138,7 +190,14 @@ pub fn markdown_table(rows: &[StudyRow]) -> String {
     s
 }
 
-fn train_agent(robot: &str, steps: u64, seed: u64, out: &Path, init: Option<&Path>, task: &TaskConfig) -> Result<()> {
+fn train_agent(
+    robot: &str,
+    steps: u64,
+    seed: u64,
+    out: &Path,
+    init: Option<&Path>,
+    task: &TaskConfig,
+) -> Result<()> {
     let sac = SacConfig::load(&project_root().join("configs/sac.toml"))?;
     let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
     let mut opts = TrainOptions::new(steps, seed);
@@ -160,22 +219,59 @@ pub fn run_study(opts: &StudyOptions) -> Result<Vec<StudyRow>> {
     let task = TaskConfig::load(&TaskConfig::default_path())?;
     let ck = |name: &str| opts.checkpoints.join(name);
     if opts.train {
-        std::fs::create_dir_all(&opts.checkpoints).map_err(|source| Error::Io { path: opts.checkpoints.clone(), source })?;
-        train_agent("ur5e", opts.ur5e_steps, opts.seed, &ck(UR5E_MODEL), None, &task)?;
-        train_agent("panda", opts.panda_steps, opts.seed, &ck(PANDA_MODEL), None, &task)?;
-        train_agent("panda", opts.finetune_steps, opts.seed, &ck(FINETUNED_MODEL), Some(&ck(UR5E_MODEL)), &task)?;
+        std::fs::create_dir_all(&opts.checkpoints).map_err(|source| Error::Io {
+            path: opts.checkpoints.clone(),
+            source,
+        })?;
+        train_agent(
+            "ur5e",
+            opts.ur5e_steps,
+            opts.seed,
+            &ck(UR5E_MODEL),
+            None,
+            &task,
+        )?;
+        train_agent(
+            "panda",
+            opts.panda_steps,
+            opts.seed,
+            &ck(PANDA_MODEL),
+            None,
+            &task,
+        )?;
+        train_agent(
+            "panda",
+            opts.finetune_steps,
+            opts.seed,
+            &ck(FINETUNED_MODEL),
+            Some(&ck(UR5E_MODEL)),
+            &task,
+        )?;
     }
     let mut rows = Vec::new();
     for sc in scenarios() {
         eprintln!("scenario {}: {}", sc.id, sc.name);
         let report = evaluate_model(sc.robot, &ck(sc.model), opts.episodes, &task)?;
-        rows.push(StudyRow { label: sc.name.to_string(), robot: sc.robot.to_string(), scenario: Some(sc), report });
+        rows.push(StudyRow {
+            label: sc.name.to_string(),
+            robot: sc.robot.to_string(),
+            scenario: Some(sc),
+            report,
+        });
     }
     for robot in ["ur5e", "panda"] {
         eprintln!("scripted spiral search on {robot}");
         let report = evaluate_script(robot, true, opts.episodes, &task)?;
-        let label = format!("scripted search on {}", if robot == "ur5e" { "UR5e" } else { "Panda" });
-        rows.push(StudyRow { scenario: None, label, robot: robot.to_string(), report });
+        let label = format!(
+            "scripted search on {}",
+            if robot == "ur5e" { "UR5e" } else { "Panda" }
+        );
+        rows.push(StudyRow {
+            scenario: None,
+            label,
+            robot: robot.to_string(),
+            report,
+        });
     }
     write_report(&opts.out, &opts.checkpoints, &rows)?;
     Ok(rows)
@@ -223,7 +319,12 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
         }
     }
     plots::training_curves(&out.join("training_curves.png"), &curves)?;
-    eprintln!("wrote {}, {}, scenarios.png and training_curves.png in {}", md.display(), json.display(), out.display());
+    eprintln!(
+        "wrote {}, {}, scenarios.png and training_curves.png in {}",
+        md.display(),
+        json.display(),
+        out.display()
+    );
     Ok(())
 }
 
