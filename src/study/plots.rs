@@ -7,6 +7,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
 
 use crate::error::{Error, Result};
@@ -42,9 +43,9 @@ const SCRIPT: RGBColor = RGBColor(255, 127, 14);
 /// Two panels side by side: success rate (%) and mean steps per episode.
 pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
     fonts();
-    let root = BitMapBackend::new(path, (1400, 560)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
-    let panels = root.split_evenly((1, 2));
+    let panels = root.split_evenly((2, 1));
     let max_steps = bars
         .iter()
         .flat_map(|b| [Some(b.mean_steps), b.paper_mean_steps])
@@ -61,22 +62,24 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
         let mut chart = ChartBuilder::on(panel)
             .caption(title, ("sans-serif", 24))
             .margin(12)
-            .x_label_area_size(70)
+            .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(0.0..n as f64, 0.0..top)
             .map_err(|e| plot_error(path, e))?;
         chart
             .configure_mesh()
             .disable_x_mesh()
-            .x_labels(n)
-            .x_label_formatter(&|x| {
-                let i = (*x - 0.5).round() as usize;
-                bars.get(i).map(|b| b.label.clone()).unwrap_or_default()
-            })
-            .x_label_style(("sans-serif", 13))
+            .x_labels(0)
             .y_label_style(("sans-serif", 14))
             .draw()
             .map_err(|e| plot_error(path, e))?;
+        // Category labels under each group, placed in pixels (the axis would pick its own ticks).
+        for (i, b) in bars.iter().enumerate() {
+            let (px, py) = chart.backend_coord(&(i as f64 + 0.5, 0.0));
+            let style = TextStyle::from(("sans-serif", 13).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+            root.draw(&Text::new(b.label.clone(), (px, py + 8), style))
+                .map_err(|e| plot_error(path, e))?;
+        }
         for (i, b) in bars.iter().enumerate() {
             let x = i as f64;
             let (ours, paper) = if k == 0 {
@@ -334,6 +337,25 @@ mod tests {
         assert_eq!(c.eval_success, vec![(200.0, 40.0)]);
         let png = dir.join("curves.png");
         training_curves(&png, &[c]).unwrap();
+        assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    }
+}
+
+#[cfg(test)]
+mod bar_tests {
+    use super::*;
+
+    #[test]
+    fn scenario_bars_draw_a_png() {
+        let dir = std::env::temp_dir().join(format!("pegrl-bars-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let png = dir.join("bars.png");
+        let bars = vec![
+            ScenarioBar { label: "1: UR5e→UR5e".into(), success_pct: 99.0, mean_steps: 80.0, paper_success_pct: Some(100.0), paper_mean_steps: Some(126.0) },
+            ScenarioBar { label: "4: Panda→UR5e 0-shot".into(), success_pct: 10.0, mean_steps: 190.0, paper_success_pct: Some(1.0), paper_mean_steps: None },
+            ScenarioBar { label: "script ur5e".into(), success_pct: 100.0, mean_steps: 103.0, paper_success_pct: None, paper_mean_steps: None },
+        ];
+        scenario_bars(&png, &bars).unwrap();
         assert!(std::fs::metadata(&png).unwrap().len() > 1000);
     }
 }
