@@ -236,6 +236,15 @@ pub struct RewardConfig {
     pub force_limit: f64,
     /// Success: peg tip at least this far below the hole's top face (m).
     pub success_depth: f64,
+    /// Weight β of the potential-based shaping term on the lateral error to the true hole
+    /// (1/m): γ·Φ(s′) − Φ(s) with Φ = −β‖x_m,xy‖ and Φ = 0 at terminal states (Ng, Harada &
+    /// Russell 1999: it does not change the optimal policy). 0 = off.
+    pub lateral_shaping: f64,
+    /// Weight of the same potential on the height above the success depth (1/m):
+    /// Φ = −β_xy‖x_m,xy‖ − β_z |z_m + success_depth|.
+    pub vertical_shaping: f64,
+    /// γ of the shaping term; must equal the learner's discount.
+    pub shaping_gamma: f64,
 }
 
 /// Episode starts.
@@ -361,6 +370,11 @@ impl TaskConfig {
         })?;
         pos(self.reward.force_limit, "reward.force_limit")?;
         pos(self.reward.success_depth, "reward.success_depth")?;
+        check(self.reward.lateral_shaping >= 0.0, path, || "reward.lateral_shaping must be ≥ 0".into())?;
+        check(self.reward.vertical_shaping >= 0.0, path, || "reward.vertical_shaping must be ≥ 0".into())?;
+        check((0.0..=1.0).contains(&self.reward.shaping_gamma), path, || {
+            "reward.shaping_gamma must be in [0, 1]".into()
+        })?;
         check(self.reward.success_depth < self.hole.depth, path, || {
             "reward.success_depth must be less than hole.depth".into()
         })?;

@@ -402,6 +402,7 @@ impl Environment for PegInHoleEnv {
             };
         }
         let m = self.measure();
+        let tip_before = m.position;
         self.setpoint = self.action_map.setpoint(action, &m.position);
         let mut peak: f64 = 0.0;
         let mut contact = false;
@@ -439,6 +440,8 @@ impl Environment for PegInHoleEnv {
         } else {
             None
         };
+        let terminal = matches!(outcome, Some(Outcome::Success | Outcome::Collision | Outcome::Unstable));
+        reward += task::shaping_reward(cfg, &tip_before, &tip, terminal);
         reward += match outcome {
             Some(Outcome::Success) => cfg.success_bonus,
             Some(Outcome::Collision) | Some(Outcome::Unstable) => cfg.collision_penalty,

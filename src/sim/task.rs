@@ -73,6 +73,18 @@ pub fn dense_reward(
     -(cfg.alpha_position * (goal - position).norm() + cfg.alpha_force * force_error.norm())
 }
 
+/// Shaping potential Φ = −β_xy‖x_m,xy‖ − β_z|z_m + d| of the error to the true goal point
+/// (lateral to the hole axis, vertical to the success depth d).
+pub fn shaping_potential(cfg: &RewardConfig, position: &Vector3<f64>) -> f64 {
+    -cfg.lateral_shaping * position.xy().norm() - cfg.vertical_shaping * (position.z + cfg.success_depth).abs()
+}
+
+/// Potential-based shaping γΦ(s′) − Φ(s), with Φ(s′) = 0 when s′ is terminal.
+pub fn shaping_reward(cfg: &RewardConfig, before: &Vector3<f64>, after: &Vector3<f64>, terminal: bool) -> f64 {
+    let next = if terminal { 0.0 } else { shaping_potential(cfg, after) };
+    cfg.shaping_gamma * next - shaping_potential(cfg, before)
+}
+
 /// Success: the tip at least `success_depth` below the top face and inside the hole.
 pub fn inserted(task: &TaskConfig, tip: &Vector3<f64>) -> bool {
     tip.z <= -task.reward.success_depth && tip.xy().norm() < task.hole_radius()
@@ -132,6 +144,23 @@ mod tests {
             ),
             0.0
         );
+    }
+
+    #[test]
+    fn shaping_rewards_lateral_progress_and_telescopes() {
+        let t = task();
+        let cfg = &t.reward;
+        let far = Vector3::new(0.004, 0.0, 0.01);
+        let near = Vector3::new(0.001, 0.0, 0.01);
+        assert!(shaping_reward(cfg, &far, &near, false) > 0.0);
+        assert!(shaping_reward(cfg, &near, &far, false) < 0.0);
+        // Along a path the discounted sum telescopes to γ^n Φ(s_n) − Φ(s_0): no free reward
+        // for going back and forth.
+        let path = [far, near, far, near];
+        let g = cfg.shaping_gamma;
+        let sum: f64 = path.windows(2).enumerate().map(|(k, w)| g.powi(k as i32) * shaping_reward(cfg, &w[0], &w[1], false)).sum();
+        let expected = g.powi(3) * shaping_potential(cfg, &near) - shaping_potential(cfg, &far);
+        assert!((sum - expected).abs() < 1e-12);
     }
 
     #[test]

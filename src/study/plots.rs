@@ -203,6 +203,18 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
     Ok(curve)
 }
 
+impl TrainingCurve {
+    /// The first environment step at which the periodic evaluation reached `pct` % success.
+    pub fn first_reaching(&self, pct: f64) -> Option<f64> {
+        self.eval_success.iter().find(|p| p.1 >= pct).map(|p| p.0)
+    }
+
+    /// The last logged environment step.
+    pub fn last_step(&self) -> f64 {
+        self.returns.iter().chain(&self.eval_success).map(|p| p.0).fold(0.0, f64::max)
+    }
+}
+
 /// Moving average over a window of `w` points.
 fn smooth(points: &[(f64, f64)], w: usize) -> Vec<(f64, f64)> {
     let w = w.max(1);
@@ -335,6 +347,9 @@ mod tests {
         let c = read_training_csv(&csv, "x").unwrap();
         assert_eq!(c.returns, vec![(100.0, -3.5), (300.0, 97.0)]);
         assert_eq!(c.eval_success, vec![(200.0, 40.0)]);
+        assert_eq!(c.first_reaching(30.0), Some(200.0));
+        assert_eq!(c.first_reaching(50.0), None);
+        assert_eq!(c.last_step(), 300.0);
         let png = dir.join("curves.png");
         training_curves(&png, &[c]).unwrap();
         assert!(std::fs::metadata(&png).unwrap().len() > 1000);

@@ -318,6 +318,10 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
             eprintln!("no training log {} (curve skipped)", csv.display());
         }
     }
+    let runs = training_table(&curves);
+    println!("{runs}");
+    let runs_md = out.join("training.md");
+    std::fs::write(&runs_md, &runs).map_err(io(&runs_md))?;
     plots::training_curves(&out.join("training_curves.png"), &curves)?;
     eprintln!(
         "wrote {}, {}, scenarios.png and training_curves.png in {}",
@@ -326,6 +330,26 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
         out.display()
     );
     Ok(())
+}
+
+/// Training runs: total steps, first step at which the periodic evaluation reached 95 % and
+/// 99 %, and the last evaluation.
+pub fn training_table(curves: &[plots::TrainingCurve]) -> String {
+    let mut s = String::from(
+        "| run | env steps | first periodic eval ≥ 95 % at step | first ≥ 99 % | last periodic eval success % |\n|---|---|---|---|---|\n",
+    );
+    for c in curves {
+        let at = |p: f64| c.first_reaching(p).map_or("not reached".to_string(), |v| format!("{v:.0}"));
+        s += &format!(
+            "| {} | {:.0} | {} | {} | {} |\n",
+            c.label,
+            c.last_step(),
+            at(95.0),
+            at(99.0),
+            c.eval_success.last().map_or("–".into(), |p| format!("{:.0}", p.1)),
+        );
+    }
+    s
 }
 
 fn short_label(id: u8) -> &'static str {
