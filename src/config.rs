@@ -370,11 +370,17 @@ impl TaskConfig {
         })?;
         pos(self.reward.force_limit, "reward.force_limit")?;
         pos(self.reward.success_depth, "reward.success_depth")?;
-        check(self.reward.lateral_shaping >= 0.0, path, || "reward.lateral_shaping must be ≥ 0".into())?;
-        check(self.reward.vertical_shaping >= 0.0, path, || "reward.vertical_shaping must be ≥ 0".into())?;
-        check((0.0..=1.0).contains(&self.reward.shaping_gamma), path, || {
-            "reward.shaping_gamma must be in [0, 1]".into()
+        check(self.reward.lateral_shaping >= 0.0, path, || {
+            "reward.lateral_shaping must be ≥ 0".into()
         })?;
+        check(self.reward.vertical_shaping >= 0.0, path, || {
+            "reward.vertical_shaping must be ≥ 0".into()
+        })?;
+        check(
+            (0.0..=1.0).contains(&self.reward.shaping_gamma),
+            path,
+            || "reward.shaping_gamma must be in [0, 1]".into(),
+        )?;
         check(self.reward.success_depth < self.hole.depth, path, || {
             "reward.success_depth must be less than hole.depth".into()
         })?;

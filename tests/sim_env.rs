@@ -298,3 +298,26 @@ fn moment_about_the_tip_points_toward_the_overhang_when_resting_on_the_rim() {
         );
     }
 }
+
+#[test]
+fn arms_differ_in_response_through_the_same_controller() {
+    let t = task();
+    let ur = pegrl::study::dynamics::measure("ur5e", &t).unwrap();
+    let panda = pegrl::study::dynamics::measure("panda", &t).unwrap();
+    eprintln!("{ur:?}\n{panda:?}");
+    for a in [&ur, &panda] {
+        assert!(
+            a.lateral_follow[0] > 0.05 && a.lateral_follow[2] > a.lateral_follow[0],
+            "{a:?}"
+        );
+        assert!(a.lateral_follow[2] < 1.3, "{a:?}");
+        assert!(
+            a.contact_stiffness > 1.0 && a.contact_stiffness < 500.0,
+            "{a:?}"
+        );
+    }
+    // The Panda's servos (kp 4500…2000, kv = kp/10) are faster and, at this pose, stiffer at
+    // the tip than the UR5e's (kp 2000/500, kv 400/100): what a transferred policy meets.
+    assert!(panda.lateral_follow[0] > ur.lateral_follow[0]);
+    assert!(panda.contact_stiffness > 1.5 * ur.contact_stiffness);
+}

@@ -440,7 +440,10 @@ impl Environment for PegInHoleEnv {
         } else {
             None
         };
-        let terminal = matches!(outcome, Some(Outcome::Success | Outcome::Collision | Outcome::Unstable));
+        let terminal = matches!(
+            outcome,
+            Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
+        );
         reward += task::shaping_reward(cfg, &tip_before, &tip, terminal);
         reward += match outcome {
             Some(Outcome::Success) => cfg.success_bonus,

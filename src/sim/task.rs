@@ -76,12 +76,22 @@ pub fn dense_reward(
 /// Shaping potential Φ = −β_xy‖x_m,xy‖ − β_z|z_m + d| of the error to the true goal point
 /// (lateral to the hole axis, vertical to the success depth d).
 pub fn shaping_potential(cfg: &RewardConfig, position: &Vector3<f64>) -> f64 {
-    -cfg.lateral_shaping * position.xy().norm() - cfg.vertical_shaping * (position.z + cfg.success_depth).abs()
+    -cfg.lateral_shaping * position.xy().norm()
+        - cfg.vertical_shaping * (position.z + cfg.success_depth).abs()
 }
 
 /// Potential-based shaping γΦ(s′) − Φ(s), with Φ(s′) = 0 when s′ is terminal.
-pub fn shaping_reward(cfg: &RewardConfig, before: &Vector3<f64>, after: &Vector3<f64>, terminal: bool) -> f64 {
-    let next = if terminal { 0.0 } else { shaping_potential(cfg, after) };
+pub fn shaping_reward(
+    cfg: &RewardConfig,
+    before: &Vector3<f64>,
+    after: &Vector3<f64>,
+    terminal: bool,
+) -> f64 {
+    let next = if terminal {
+        0.0
+    } else {
+        shaping_potential(cfg, after)
+    };
     cfg.shaping_gamma * next - shaping_potential(cfg, before)
 }
 
@@ -158,7 +168,11 @@ mod tests {
         // for going back and forth.
         let path = [far, near, far, near];
         let g = cfg.shaping_gamma;
-        let sum: f64 = path.windows(2).enumerate().map(|(k, w)| g.powi(k as i32) * shaping_reward(cfg, &w[0], &w[1], false)).sum();
+        let sum: f64 = path
+            .windows(2)
+            .enumerate()
+            .map(|(k, w)| g.powi(k as i32) * shaping_reward(cfg, &w[0], &w[1], false))
+            .sum();
         let expected = g.powi(3) * shaping_potential(cfg, &near) - shaping_potential(cfg, &far);
         assert!((sum - expected).abs() < 1e-12);
     }

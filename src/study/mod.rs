@@ -2,6 +2,7 @@
 //! transfer scenarios, the benchmark, reports and plots.
 
 pub mod bench;
+pub mod dynamics;
 pub mod eval;
 pub mod plots;
 pub mod scenarios;

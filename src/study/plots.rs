@@ -76,7 +76,8 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
         // Category labels under each group, placed in pixels (the axis would pick its own ticks).
         for (i, b) in bars.iter().enumerate() {
             let (px, py) = chart.backend_coord(&(i as f64 + 0.5, 0.0));
-            let style = TextStyle::from(("sans-serif", 13).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+            let style = TextStyle::from(("sans-serif", 13).into_font())
+                .pos(Pos::new(HPos::Center, VPos::Top));
             root.draw(&Text::new(b.label.clone(), (px, py + 8), style))
                 .map_err(|e| plot_error(path, e))?;
         }
@@ -211,7 +212,11 @@ impl TrainingCurve {
 
     /// The last logged environment step.
     pub fn last_step(&self) -> f64 {
-        self.returns.iter().chain(&self.eval_success).map(|p| p.0).fold(0.0, f64::max)
+        self.returns
+            .iter()
+            .chain(&self.eval_success)
+            .map(|p| p.0)
+            .fold(0.0, f64::max)
     }
 }
 
@@ -366,9 +371,27 @@ mod bar_tests {
         std::fs::create_dir_all(&dir).unwrap();
         let png = dir.join("bars.png");
         let bars = vec![
-            ScenarioBar { label: "1: UR5e→UR5e".into(), success_pct: 99.0, mean_steps: 80.0, paper_success_pct: Some(100.0), paper_mean_steps: Some(126.0) },
-            ScenarioBar { label: "4: Panda→UR5e 0-shot".into(), success_pct: 10.0, mean_steps: 190.0, paper_success_pct: Some(1.0), paper_mean_steps: None },
-            ScenarioBar { label: "script ur5e".into(), success_pct: 100.0, mean_steps: 103.0, paper_success_pct: None, paper_mean_steps: None },
+            ScenarioBar {
+                label: "1: UR5e→UR5e".into(),
+                success_pct: 99.0,
+                mean_steps: 80.0,
+                paper_success_pct: Some(100.0),
+                paper_mean_steps: Some(126.0),
+            },
+            ScenarioBar {
+                label: "4: Panda→UR5e 0-shot".into(),
+                success_pct: 10.0,
+                mean_steps: 190.0,
+                paper_success_pct: Some(1.0),
+                paper_mean_steps: None,
+            },
+            ScenarioBar {
+                label: "script ur5e".into(),
+                success_pct: 100.0,
+                mean_steps: 103.0,
+                paper_success_pct: None,
+                paper_mean_steps: None,
+            },
         ];
         scenario_bars(&png, &bars).unwrap();
         assert!(std::fs::metadata(&png).unwrap().len() > 1000);

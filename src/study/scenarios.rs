@@ -274,6 +274,29 @@ pub fn run_study(opts: &StudyOptions) -> Result<Vec<StudyRow>> {
         });
     }
     write_report(&opts.out, &opts.checkpoints, &rows)?;
+    let mut arms = Vec::new();
+    for robot in ["ur5e", "panda"] {
+        arms.push(crate::study::dynamics::measure(robot, &task)?);
+    }
+    let mut s = String::from(
+        "| arm | lateral target followed after 1 / 2 / 5 learning steps | contact stiffness (N per mm commanded) |\n|---|---|---|\n",
+    );
+    for a in &arms {
+        s += &format!(
+            "| {} | {:.0} % / {:.0} % / {:.0} % | {:.1} |\n",
+            a.robot,
+            100.0 * a.lateral_follow[0],
+            100.0 * a.lateral_follow[1],
+            100.0 * a.lateral_follow[2],
+            a.contact_stiffness
+        );
+    }
+    println!("{s}");
+    let path = opts.out.join("arms.md");
+    std::fs::write(&path, &s).map_err(|source| Error::Io {
+        path: path.clone(),
+        source,
+    })?;
     Ok(rows)
 }
 
@@ -339,14 +362,19 @@ pub fn training_table(curves: &[plots::TrainingCurve]) -> String {
         "| run | env steps | first periodic eval ≥ 95 % at step | first ≥ 99 % | last periodic eval success % |\n|---|---|---|---|---|\n",
     );
     for c in curves {
-        let at = |p: f64| c.first_reaching(p).map_or("not reached".to_string(), |v| format!("{v:.0}"));
+        let at = |p: f64| {
+            c.first_reaching(p)
+                .map_or("not reached".to_string(), |v| format!("{v:.0}"))
+        };
         s += &format!(
             "| {} | {:.0} | {} | {} | {} |\n",
             c.label,
             c.last_step(),
             at(95.0),
             at(99.0),
-            c.eval_success.last().map_or("–".into(), |p| format!("{:.0}", p.1)),
+            c.eval_success
+                .last()
+                .map_or("–".into(), |p| format!("{:.0}", p.1)),
         );
     }
     s
