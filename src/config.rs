@@ -236,6 +236,9 @@ pub struct RewardConfig {
     pub force_limit: f64,
     /// Success: peg tip at least this far below the hole's top face (m).
     pub success_depth: f64,
+    /// Depth of the goal point x_g below the hole's top face (m): the point the dense term
+    /// and the shaping pull toward, and that the policy sees (plus the hole-position error).
+    pub goal_depth: f64,
     /// Weight β of the potential-based shaping term on the lateral error to the true hole
     /// (1/m): γ·Φ(s′) − Φ(s) with Φ = −β‖x_m,xy‖ and Φ = 0 at terminal states (Ng, Harada &
     /// Russell 1999: it does not change the optimal policy). 0 = off.
@@ -370,6 +373,9 @@ impl TaskConfig {
         })?;
         pos(self.reward.force_limit, "reward.force_limit")?;
         pos(self.reward.success_depth, "reward.success_depth")?;
+        check(self.reward.goal_depth >= 0.0 && self.reward.goal_depth <= self.hole.depth, path, || {
+            "reward.goal_depth must be in [0, hole.depth]".into()
+        })?;
         check(self.reward.lateral_shaping >= 0.0, path, || {
             "reward.lateral_shaping must be ≥ 0".into()
         })?;

@@ -8,6 +8,12 @@
 //!
 //! The learner only sees [`Environment`], so it never depends on MuJoCo.
 
+/// mimalloc as the global allocator: a SAC step allocates and frees hundreds of tensors of
+/// 0.1–1 MB, which glibc's malloc serves with fresh pages (page faults) far more often
+/// (measured side by side: 14.0–14.5 ms → 12.7–13.1 ms per gradient step).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 pub mod classic;
 pub mod config;
 pub mod env;

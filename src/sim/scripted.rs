@@ -94,7 +94,7 @@ pub struct ScriptedPolicy {
     delta: Vector3<f64>,
     kp_x_range: [f64; 2],
     kp_f_range: [f64; 2],
-    success_depth: f64,
+    goal_depth: f64,
     obs_cfg: crate::config::ObservationConfig,
     phase: Phase,
     /// Search centre relative to the tip when contact was made.
@@ -110,7 +110,7 @@ impl ScriptedPolicy {
             delta: ActionMap::new(&task.controller).delta(),
             kp_x_range: task.controller.kp_x,
             kp_f_range: task.controller.kp_f,
-            success_depth: task.reward.success_depth,
+            goal_depth: task.reward.goal_depth,
             obs_cfg: task.observation.clone(),
             phase: Phase::Approach,
             centre: Vector3::zeros(),
@@ -155,9 +155,9 @@ impl Policy for ScriptedPolicy {
 
     fn act(&mut self, obs: &[f32]) -> Vec<f32> {
         let p = self.params.clone();
-        // Goal error e = x_g − x_m; x_g sits at the success depth below the top face.
+        // Goal error e = x_g − x_m; x_g sits `goal_depth` below the top face.
         let e = goal_error_from_observation(&self.obs_cfg, obs);
-        let height = -self.success_depth - e.z; // tip above the top face
+        let height = -self.goal_depth - e.z; // tip above the top face
         let force = force_from_observation(&self.obs_cfg, obs);
         if height < -p.drop {
             self.phase = Phase::Insert;

@@ -77,7 +77,7 @@ pub fn dense_reward(
 /// (lateral to the hole axis, vertical to the success depth d).
 pub fn shaping_potential(cfg: &RewardConfig, position: &Vector3<f64>) -> f64 {
     -cfg.lateral_shaping * position.xy().norm()
-        - cfg.vertical_shaping * (position.z + cfg.success_depth).abs()
+        - cfg.vertical_shaping * (position.z + cfg.goal_depth).abs()
 }
 
 /// Potential-based shaping γΦ(s′) − Φ(s), with Φ(s′) = 0 when s′ is terminal.
@@ -100,9 +100,9 @@ pub fn inserted(task: &TaskConfig, tip: &Vector3<f64>) -> bool {
     tip.z <= -task.reward.success_depth && tip.xy().norm() < task.hole_radius()
 }
 
-/// The true goal point: on the hole axis at the success depth.
+/// The true goal point: on the hole axis, `goal_depth` below the top face.
 pub fn true_goal(task: &TaskConfig) -> Vector3<f64> {
-    Vector3::new(0.0, 0.0, -task.reward.success_depth)
+    Vector3::new(0.0, 0.0, -task.reward.goal_depth)
 }
 
 /// The goal given to controller and policy for a start: true goal + hole-position error.
