@@ -12,10 +12,13 @@ setup:
 build: setup
 	$(CARGO) build --release
 
-# Evaluate the shipped UR5e checkpoint on the 100 fixed starts, and the scripted baseline.
+# Evaluate the shipped UR5e checkpoint on the 100 fixed starts (when one ships), and the
+# scripted baseline on both arms.
 run: build
-	$(BIN) eval --robot ur5e
+	@if [ -f checkpoints/ur5e.mpk ]; then $(BIN) eval --robot ur5e; \
+	else echo "no trained checkpoint ships yet (checkpoints/ur5e.mpk): see README, Results"; fi
 	$(BIN) eval --robot ur5e --policy scripted
+	$(BIN) eval --robot panda --policy scripted
 
 # All tests (release: several of them train or simulate), formatting and lints.
 test: setup
