@@ -373,9 +373,11 @@ impl TaskConfig {
         })?;
         pos(self.reward.force_limit, "reward.force_limit")?;
         pos(self.reward.success_depth, "reward.success_depth")?;
-        check(self.reward.goal_depth >= 0.0 && self.reward.goal_depth <= self.hole.depth, path, || {
-            "reward.goal_depth must be in [0, hole.depth]".into()
-        })?;
+        check(
+            self.reward.goal_depth >= 0.0 && self.reward.goal_depth <= self.hole.depth,
+            path,
+            || "reward.goal_depth must be in [0, hole.depth]".into(),
+        )?;
         check(self.reward.lateral_shaping >= 0.0, path, || {
             "reward.lateral_shaping must be ≥ 0".into()
         })?;
