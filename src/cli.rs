@@ -2,17 +2,19 @@
 //!
 //! `train`, `eval`, `study`, `bench` and `pendulum`; every error reaches `main` as one line.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use pegrl::config::{RobotProfile, TaskConfig, project_root};
+use pegrl::env::Policy;
 use pegrl::sac::SacConfig;
+use pegrl::sac::{Backend, SacAgent};
 use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::scripted::ScriptedPolicy;
-use pegrl::study::eval::Deterministic;
 use pegrl::study::eval::EvalReport;
+use pegrl::study::eval::evaluate;
 use pegrl::study::train::{TrainOptions, train};
 use pegrl::study::{bench, scenarios, trace};
 
@@ -95,8 +97,9 @@ pub enum PolicyKind {
     Straight,
 }
 
+/// Which policy acts, on which arm, with which task.
 #[derive(Debug, Args)]
-pub struct EvalArgs {
+pub struct PolicyArgs {
     #[arg(long, default_value = "ur5e")]
     pub robot: String,
     /// Checkpoint [default: checkpoints/<robot>.mpk].
@@ -104,14 +107,60 @@ pub struct EvalArgs {
     pub model: Option<PathBuf>,
     #[arg(long, value_enum, default_value_t = PolicyKind::Model)]
     pub policy: PolicyKind,
+    #[arg(long)]
+    pub task: Option<PathBuf>,
+}
+
+impl PolicyArgs {
+    fn model_path(&self) -> PathBuf {
+        self.model.clone().unwrap_or_else(|| {
+            project_root()
+                .join("checkpoints")
+                .join(format!("{}.mpk", self.robot))
+        })
+    }
+
+    fn describe(&self) -> String {
+        match self.policy {
+            PolicyKind::Model => format!("model {}", self.model_path().display()),
+            PolicyKind::Scripted => "scripted spiral search".into(),
+            PolicyKind::Straight => "straight descent".into(),
+        }
+    }
+
+    /// The environment and the policy, both validated.
+    fn build(&self) -> Result<(PegInHoleEnv, Box<dyn Policy>)> {
+        RobotProfile::by_name(&self.robot)?;
+        let task = task_config(&self.task)?;
+        let env = PegInHoleEnv::by_name(&self.robot, task.clone())?;
+        let policy: Box<dyn Policy> = match self.policy {
+            PolicyKind::Model => Box::new(AgentPolicy(scenarios::load_agent(&self.model_path())?)),
+            PolicyKind::Scripted => Box::new(ScriptedPolicy::spiral(&task)),
+            PolicyKind::Straight => Box::new(ScriptedPolicy::straight(&task)),
+        };
+        Ok((env, policy))
+    }
+}
+
+/// A loaded agent acting deterministically (tanh of the mean).
+struct AgentPolicy(SacAgent<Backend>);
+
+impl Policy for AgentPolicy {
+    fn act(&mut self, observation: &[f32]) -> Vec<f32> {
+        self.0.act(observation, true)
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub who: PolicyArgs,
     /// Number of fixed starts (the first N of configs/eval_starts.toml).
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
-    #[arg(long)]
-    pub task: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -154,21 +203,14 @@ pub struct BenchArgs {
 
 #[derive(Debug, Args)]
 pub struct TraceArgs {
-    #[arg(long, default_value = "ur5e")]
-    pub robot: String,
-    /// Checkpoint [default: checkpoints/<robot>.mpk].
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = PolicyKind::Model)]
-    pub policy: PolicyKind,
+    #[command(flatten)]
+    pub who: PolicyArgs,
     /// Index of the fixed evaluation start.
     #[arg(long, default_value_t = 0)]
     pub start: usize,
     /// CSV file to write [default: stdout].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    #[arg(long)]
-    pub task: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -246,26 +288,6 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Evaluate one policy on one robot.
-fn evaluate_policy(
-    robot: &str,
-    policy: PolicyKind,
-    model: Option<&Path>,
-    episodes: usize,
-    task: TaskConfig,
-) -> Result<EvalReport> {
-    Ok(match policy {
-        PolicyKind::Model => {
-            let default = project_root()
-                .join("checkpoints")
-                .join(format!("{robot}.mpk"));
-            scenarios::evaluate_model(robot, model.unwrap_or(&default), episodes, &task)?
-        }
-        PolicyKind::Scripted => scenarios::evaluate_script(robot, true, episodes, &task)?,
-        PolicyKind::Straight => scenarios::evaluate_script(robot, false, episodes, &task)?,
-    })
-}
-
 pub fn print_report(title: &str, r: &EvalReport) {
     println!("{title}");
     println!(
@@ -290,55 +312,25 @@ pub fn print_report(title: &str, r: &EvalReport) {
 }
 
 fn run_eval(args: &EvalArgs) -> Result<()> {
-    RobotProfile::by_name(&args.robot)?;
-    let task = task_config(&args.task)?;
-    let r = evaluate_policy(
-        &args.robot,
-        args.policy,
-        args.model.as_deref(),
-        args.episodes,
-        task,
-    )?;
+    let (mut env, mut policy) = args.who.build()?;
+    let r = evaluate(&mut env, policy.as_mut(), args.episodes)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        let what = match args.policy {
-            PolicyKind::Model => format!(
-                "model {}",
-                args.model
-                    .clone()
-                    .unwrap_or_else(|| PathBuf::from(format!("checkpoints/{}.mpk", args.robot)))
-                    .display()
-            ),
-            PolicyKind::Scripted => "scripted spiral search".into(),
-            PolicyKind::Straight => "straight descent".into(),
-        };
-        print_report(
-            &format!("{} on {}, {} fixed starts", what, args.robot, r.episodes),
-            &r,
+        let title = format!(
+            "{} on {}, {} fixed starts",
+            args.who.describe(),
+            args.who.robot,
+            r.episodes
         );
+        print_report(&title, &r);
     }
     Ok(())
 }
 
 fn run_trace(args: &TraceArgs) -> Result<()> {
-    let task = task_config(&args.task)?;
-    let mut env = PegInHoleEnv::by_name(&args.robot, task.clone())?;
-    let csv = match args.policy {
-        PolicyKind::Model => {
-            let default = project_root()
-                .join("checkpoints")
-                .join(format!("{}.mpk", args.robot));
-            let mut agent = scenarios::load_agent(args.model.as_deref().unwrap_or(&default))?;
-            trace::trace_episode(&mut env, &mut Deterministic(&mut agent), args.start)?
-        }
-        PolicyKind::Scripted => {
-            trace::trace_episode(&mut env, &mut ScriptedPolicy::spiral(&task), args.start)?
-        }
-        PolicyKind::Straight => {
-            trace::trace_episode(&mut env, &mut ScriptedPolicy::straight(&task), args.start)?
-        }
-    };
+    let (mut env, mut policy) = args.who.build()?;
+    let csv = trace::trace_episode(&mut env, policy.as_mut(), args.start)?;
     match &args.out {
         Some(path) => trace::write_trace(path, &csv)?,
         None => print!("{csv}"),

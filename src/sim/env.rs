@@ -181,15 +181,7 @@ impl PegInHoleEnv {
             if err < PLACE_TOLERANCE {
                 break;
             }
-            let jac = self.physics.tip_jacobian();
-            let dq = dls_step(
-                &jac,
-                &e,
-                self.profile.ik_damping,
-                &q,
-                &self.profile.home,
-                self.profile.nullspace_gain,
-            );
+            let dq = self.ik_step(&e, &q);
             for (v, d) in q.iter_mut().zip(dq.iter()) {
                 *v += d.clamp(-0.2, 0.2);
             }
@@ -197,6 +189,19 @@ impl PegInHoleEnv {
         }
         self.physics.set_joint_positions(&q);
         err
+    }
+
+    /// One damped-least-squares step on the current tip Jacobian (kinematics up to date).
+    fn ik_step(&mut self, error: &Vector6<f64>, q: &[f64]) -> nalgebra::DVector<f64> {
+        let jac = self.physics.tip_jacobian();
+        dls_step(
+            &jac,
+            error,
+            self.profile.ik_damping,
+            q,
+            &self.profile.home,
+            self.profile.nullspace_gain,
+        )
     }
 
     fn pose_error(&self, target_world: &Vector3<f64>) -> Vector6<f64> {
@@ -328,17 +333,9 @@ impl PegInHoleEnv {
         let m = self.measure();
         let dt = self.task.physics.tick();
         let x_c = self.controller.command(&self.setpoint, &m, dt);
-        let jac = self.physics.tip_jacobian();
         let e = self.pose_error(&(x_c + self.hole_world));
         let q = self.physics.joint_positions();
-        let dq = dls_step(
-            &jac,
-            &e,
-            self.profile.ik_damping,
-            &q,
-            &self.profile.home,
-            self.profile.nullspace_gain,
-        );
+        let dq = self.ik_step(&e, &q);
         let mut q_cmd: Vec<f64> = q.iter().zip(dq.iter()).map(|(a, b)| a + b).collect();
         clamp_to_limits(&mut q_cmd, self.physics.joint_range());
         self.physics.set_targets(&q_cmd);

@@ -116,30 +116,22 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
                 .map_err(|e| plot_error(path, e))?;
         }
         if k == 0 {
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(0.0, 0.0), (0.0, 0.0)],
-                    OURS.filled(),
-                )))
-                .map_err(|e| plot_error(path, e))?
-                .label("pegrl")
-                .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], OURS.filled()));
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(0.0, 0.0), (0.0, 0.0)],
-                    SCRIPT.filled(),
-                )))
-                .map_err(|e| plot_error(path, e))?
-                .label("scripted search")
-                .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], SCRIPT.filled()));
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(0.0, 0.0), (0.0, 0.0)],
-                    PAPER.filled(),
-                )))
-                .map_err(|e| plot_error(path, e))?
-                .label("paper")
-                .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], PAPER.filled()));
+            for (name, colour) in [
+                ("pegrl", OURS),
+                ("scripted search", SCRIPT),
+                ("paper", PAPER),
+            ] {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(0.0, 0.0), (0.0, 0.0)],
+                        colour.filled(),
+                    )))
+                    .map_err(|e| plot_error(path, e))?
+                    .label(name)
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled())
+                    });
+            }
             chart
                 .configure_series_labels()
                 .position(SeriesLabelPosition::LowerRight)
