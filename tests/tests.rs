@@ -5,3 +5,4 @@ mod sac_checkpoint;
 mod sac_train;
 mod sim_env;
 mod sim_models;
+mod study;
