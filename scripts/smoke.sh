@@ -29,8 +29,8 @@ $BIN train --robot panda --init "$OUT/ur5e.mpk" --steps 1000 --seed 2 \
 test "$(sha256sum "$OUT/ur5e.mpk" | cut -d' ' -f1)" = "$sum_before"
 $BIN eval --robot panda --model "$OUT/panda_from_ur5e.mpk" --episodes 3
 
-echo "== smoke: bad input is one line and exit code 2"
-for args in "eval --robot kuka" "eval --model $OUT/missing.mpk" "train --robot panda --init $OUT/eval.json --steps 10 --out $OUT/x.mpk"; do
+echo "== smoke: bad input is one line and exit code 2 (and an existing checkpoint is never overwritten)"
+for args in "train --robot ur5e --steps 10 --out $OUT/ur5e.mpk" "eval --robot kuka" "eval --model $OUT/missing.mpk" "train --robot panda --init $OUT/eval.json --steps 10 --out $OUT/x.mpk"; do
   set +e
   msg=$($BIN $args 2>&1 >/dev/null); code=$?
   set -e

@@ -255,7 +255,7 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     {
         bail!("--init checkpoint {} not found", init.display());
     }
-    if !args.resume && args.init.is_none() && out.exists() {
+    if !args.resume && out.exists() {
         bail!(
             "{} exists: pass --resume to continue it, or choose another --out",
             out.display()
