@@ -100,6 +100,7 @@ pub enum PolicyKind {
 /// Which policy acts, on which arm, with which task.
 #[derive(Debug, Args)]
 pub struct PolicyArgs {
+    /// Robot profile name (configs/robots/<name>.toml).
     #[arg(long, default_value = "ur5e")]
     pub robot: String,
     /// Checkpoint [default: checkpoints/<robot>.mpk].
@@ -107,6 +108,7 @@ pub struct PolicyArgs {
     pub model: Option<PathBuf>,
     #[arg(long, value_enum, default_value_t = PolicyKind::Model)]
     pub policy: PolicyKind,
+    /// Task configuration (TOML) [default: configs/task.toml].
     #[arg(long)]
     pub task: Option<PathBuf>,
 }
