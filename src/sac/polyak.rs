@@ -62,17 +62,7 @@ where
     B: AutodiffBackend,
     M: AutodiffModule<B>,
 {
-    let mut collect = Collect::<B::InnerBackend> {
-        params: HashMap::new(),
-    };
-    online.valid().visit(&mut collect);
-    let mut blend = Blend {
-        online: collect.params,
-        tau,
-        missing: 0,
-    };
-    let target = target.map(&mut blend);
-    (target, blend.missing)
+    soft_update_inner::<B::InnerBackend, M::InnerModule>(target, &online.valid(), tau)
 }
 
 /// Same update between two modules on the same (inner) backend.
