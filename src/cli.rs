@@ -15,7 +15,7 @@ use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::scripted::ScriptedPolicy;
 use pegrl::study::eval::EvalReport;
 use pegrl::study::eval::evaluate;
-use pegrl::study::train::{TrainOptions, train};
+use pegrl::study::train::{DEMO_EPISODES, DEMO_NOISE, TrainOptions, train_with_demonstrator};
 use pegrl::study::{bench, scenarios, trace};
 
 #[derive(Debug, Parser)]
@@ -82,6 +82,12 @@ pub struct TrainArgs {
     /// Checkpoint every N steps.
     #[arg(long, default_value_t = 5_000)]
     pub checkpoint_every: u64,
+    /// From scratch: episodes of the scripted search put in the replay buffer first.
+    #[arg(long, default_value_t = DEMO_EPISODES)]
+    pub demos: usize,
+    /// Gaussian noise (std, in action units) added to the demonstrated actions.
+    #[arg(long, default_value_t = DEMO_NOISE)]
+    pub demo_noise: f32,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -274,7 +280,13 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     opts.env_name = args.robot.clone();
     opts.task_config = toml::to_string(&task).context("serialize task config")?;
     opts.progress = !args.quiet;
-    let summary = train(&mut env, &sac, &opts)?;
+    if !(args.demo_noise.is_finite() && args.demo_noise >= 0.0) {
+        bail!("--demo-noise must be a finite number ≥ 0");
+    }
+    opts.demo_episodes = args.demos;
+    opts.demo_noise = args.demo_noise;
+    let mut script = ScriptedPolicy::spiral(&task);
+    let summary = train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))?;
     let e = &summary.final_eval;
     println!(
         "trained {} for {} steps ({} this run, {:.0} steps/s): eval success {:.1}% over {} starts, mean steps {:.1}; checkpoint {}",

@@ -3,10 +3,10 @@
 
 use pegrl::Environment;
 use pegrl::classic::{Pendulum, pendulum_config};
-use pegrl::sac::SacConfig;
 use pegrl::sac::checkpoint::read_meta;
+use pegrl::sac::{ReplayBuffer, SacConfig};
 use pegrl::study::eval::evaluate;
-use pegrl::study::train::{TrainOptions, train};
+use pegrl::study::train::{TrainOptions, train, train_with_demonstrator};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -80,6 +80,10 @@ fn log_checkpoint_resume_and_init() {
     assert_eq!(lines.iter().filter(|l| l.starts_with("eval,")).count(), 2);
     let cols = lines[0].split(',').count();
     assert!(lines.iter().all(|l| l.split(',').count() == cols));
+    let buffer_of = |p: &std::path::Path| {
+        ReplayBuffer::from_bytes(&std::fs::read(p.with_extension("buffer")).unwrap()).unwrap()
+    };
+    assert_eq!(buffer_of(&out).len(), 600);
 
     // Resume to 1000 steps: same checkpoint, appended log, step count continues.
     opts.steps = 1000;
@@ -90,6 +94,8 @@ fn log_checkpoint_resume_and_init() {
     let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
     assert_eq!(csv.lines().filter(|l| l.starts_with("kind,")).count(), 1);
     assert_eq!(csv.lines().filter(|l| l.starts_with("episode,")).count(), 5);
+    // The replay buffer was reloaded, not refilled: it holds both runs' transitions.
+    assert_eq!(buffer_of(&out).len(), 1000);
 
     // Fine-tune from it into a new file; refusing to overwrite the input.
     let mut ft = TrainOptions::new(400, 4);
@@ -150,4 +156,38 @@ fn bad_options_are_errors() {
     opts.eval_episodes = 1;
     opts.resume = true;
     assert!(train(&mut env, &tiny(), &opts).is_err());
+}
+
+/// Demonstrations go first, count as steps, are logged as `demo` rows, and are taken only by a
+/// run from scratch (not when resuming).
+#[test]
+fn demonstrations_fill_the_buffer_from_scratch_only() {
+    let dir = tmp_dir("demo");
+    let out = dir.join("demo.mpk");
+    let mut env = Pendulum::new(5);
+    let calls = std::cell::Cell::new(0usize);
+    let mut demo = |obs: &[f32]| {
+        calls.set(calls.get() + 1);
+        // Push along the angular velocity: pumps energy, unlike a random policy.
+        vec![obs[2].signum()]
+    };
+    let mut opts = TrainOptions::new(600, 2);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_episodes = 1;
+    opts.demo_episodes = 2;
+    opts.demo_noise = 0.1;
+    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
+    assert_eq!(calls.get(), 400, "two Pendulum episodes of 200 steps");
+    assert_eq!((s.steps, s.episodes), (600, 3));
+    let csv = std::fs::read_to_string(dir.join("demo.csv")).unwrap();
+    let demo_rows: Vec<&str> = csv.lines().filter(|l| l.starts_with("demo,")).collect();
+    assert_eq!(demo_rows.len(), 2);
+    assert!(demo_rows[1].starts_with("demo,400,2,"), "{}", demo_rows[1]);
+    assert_eq!(csv.lines().filter(|l| l.starts_with("episode,")).count(), 1);
+
+    opts.steps = 800;
+    opts.resume = true;
+    train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
+    assert_eq!(calls.get(), 400, "a resumed run takes no demonstrations");
 }

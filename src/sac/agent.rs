@@ -20,7 +20,9 @@ use serde::{Deserialize, Serialize};
 use super::buffer::Batch;
 use super::config::SacConfig;
 use super::distribution::sample_squashed;
-use super::losses::{actor_loss, critic_loss, entropy_coef_grad, entropy_coef_loss, soft_target};
+use super::losses::{
+    actor_loss, bc_loss, critic_loss, entropy_coef_grad, entropy_coef_loss, soft_target,
+};
 use super::networks::{Actor, TwinCritic};
 use super::polyak::soft_update;
 use crate::error::{Error, Result};
@@ -283,6 +285,8 @@ impl<B: AutodiffBackend> SacAgent<B> {
 
         // 1. Reparameterized actions of the current policy (graph kept for the actor loss).
         let (mean, log_std) = self.actor.forward(obs.clone());
+        let cloning = self.config.bc_weight > 0.0 && batch.demo.iter().any(|&d| d > 0.0);
+        let policy_action = cloning.then(|| mean.clone().tanh());
         let (actions_pi, log_prob) = sample_squashed(mean, log_std.clamp(lo, hi), noise_pi);
         let mean_log_prob: f32 = log_prob.clone().inner().mean().into_scalar().elem::<f32>();
 
@@ -314,6 +318,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
         );
 
         // 4. Critic step.
+        let demo_actions = cloning.then(|| actions.clone());
         let q = self.critic.forward(obs.clone(), actions);
         let loss_c = critic_loss(q, Tensor::from_inner(target_q));
         let critic_loss_value: f32 = loss_c.clone().inner().into_scalar().elem::<f32>();
@@ -326,8 +331,23 @@ impl<B: AutodiffBackend> SacAgent<B> {
         //    step). `no_grad()` makes the critic weights constants: the gradient reaches the
         //    actions, and no critic weight gradients are built (notes: ~4 ms saved).
         let frozen = self.critic.clone().no_grad();
-        let min_q_pi = frozen.min_q(obs, actions_pi);
-        let loss_a = actor_loss(log_prob, min_q_pi, alpha);
+        let min_q_pi = frozen.min_q(obs.clone(), actions_pi);
+        let mut loss_a = actor_loss(log_prob, min_q_pi.clone(), alpha);
+        if let (Some(pi), Some(demo_actions)) = (policy_action, demo_actions) {
+            // Clone a demonstration only where the critic rates its action above the
+            // policy's (the Q-filter), weighted like TD3+BC by the batch's mean |Q|.
+            let q_demo = frozen.min_q(obs, demo_actions.clone()).inner();
+            let q_pi = min_q_pi.inner();
+            let better = q_demo.greater(q_pi.clone()).float();
+            let demo = Tensor::<B::InnerBackend, 2>::from_data(
+                TensorData::new(batch.demo.clone(), [n, 1]),
+                &inner_device,
+            );
+            let mask = Tensor::from_inner(better * demo);
+            let scale: f32 = q_pi.abs().mean().into_scalar().elem::<f32>();
+            let bc = bc_loss(pi, demo_actions, mask);
+            loss_a = loss_a + bc.mul_scalar(self.config.bc_weight * scale.max(1e-3));
+        }
         let actor_loss_value: f32 = loss_a.clone().inner().into_scalar().elem::<f32>();
         let grads = GradientsParams::from_grads(loss_a.backward(), &self.actor);
         let placeholder = self.actor_placeholder();

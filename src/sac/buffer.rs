@@ -35,6 +35,20 @@ pub struct Batch {
     pub next_obs: Vec<f32>,
     /// `[size]`: 1.0 where the episode ended in a terminal state. Truncations are 0 here.
     pub terminated: Vec<f32>,
+    /// `[size]`: 1.0 for rows drawn from demonstrations (behaviour-cloning targets).
+    pub demo: Vec<f32>,
+}
+
+impl Batch {
+    fn clear(&mut self) {
+        self.size = 0;
+        self.obs.clear();
+        self.next_obs.clear();
+        self.actions.clear();
+        self.rewards.clear();
+        self.terminated.clear();
+        self.demo.clear();
+    }
 }
 
 /// Fixed-capacity ring buffer; the oldest transition is overwritten when full.
@@ -111,15 +125,34 @@ impl ReplayBuffer {
 
     /// Sample `size` transitions uniformly with replacement into `out` (reused allocation).
     pub fn sample_into(&self, size: usize, rng: &mut StdRng, out: &mut Batch) {
+        out.clear();
+        self.append_sample(size, rng, out, false);
+    }
+
+    /// `demo_rows` rows from `demos`, the rest from `self`, in one batch of `size` rows
+    /// marked by [`Batch::demo`].
+    pub fn sample_mixed_into(
+        &self,
+        demos: &ReplayBuffer,
+        demo_rows: usize,
+        size: usize,
+        rng: &mut StdRng,
+        out: &mut Batch,
+    ) {
+        out.clear();
+        let demo_rows = demo_rows.min(size);
+        self.append_sample(size - demo_rows, rng, out, false);
+        demos.append_sample(demo_rows, rng, out, true);
+    }
+
+    fn append_sample(&self, rows: usize, rng: &mut StdRng, out: &mut Batch, demo: bool) {
+        if rows == 0 {
+            return;
+        }
         assert!(self.len > 0, "sampling from an empty replay buffer");
         let (o, a) = (self.obs_size, self.action_size);
-        out.size = size;
-        out.obs.clear();
-        out.next_obs.clear();
-        out.actions.clear();
-        out.rewards.clear();
-        out.terminated.clear();
-        for _ in 0..size {
+        out.size += rows;
+        for _ in 0..rows {
             let i = rng.gen_range(0..self.len);
             out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
             out.next_obs
@@ -129,6 +162,7 @@ impl ReplayBuffer {
             out.rewards.push(self.rewards[i]);
             out.terminated
                 .push(if self.terminated[i] { 1.0 } else { 0.0 });
+            out.demo.push(if demo { 1.0 } else { 0.0 });
         }
     }
 
@@ -138,7 +172,111 @@ impl ReplayBuffer {
         self.sample_into(size, rng, &mut b);
         b
     }
+
+    /// The stored transitions as bytes (little-endian; only the filled rows), so a resumed
+    /// run continues with the same replay memory.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let (n, o, a) = (self.len, self.obs_size, self.action_size);
+        let mut out = Vec::with_capacity(BUFFER_MAGIC.len() + 40 + n * (2 * o + a + 3) * 4);
+        out.extend_from_slice(BUFFER_MAGIC);
+        for v in [self.capacity, o, a, self.pos, n] {
+            out.extend_from_slice(&(v as u64).to_le_bytes());
+        }
+        let floats = [
+            &self.obs[..n * o],
+            &self.next_obs[..n * o],
+            &self.actions[..n * a],
+            &self.rewards[..n],
+        ];
+        for x in floats.into_iter().flatten() {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+        out.extend(self.terminated[..n].iter().map(|&b| b as u8));
+        out.extend(self.truncated[..n].iter().map(|&b| b as u8));
+        out
+    }
+
+    /// Rebuild a buffer from [`Self::to_bytes`]; any inconsistency is an error, never a panic.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let bad = |why: &str| Error::Invalid(format!("replay buffer file: {why}"));
+        let rest = bytes
+            .strip_prefix(BUFFER_MAGIC)
+            .ok_or_else(|| bad("not a pegrl replay buffer (wrong header)"))?;
+        if rest.len() < 40 {
+            return Err(bad("truncated header"));
+        }
+        let word = |i: usize| -> u64 {
+            u64::from_le_bytes(rest[8 * i..8 * i + 8].try_into().expect("8 bytes"))
+        };
+        let [capacity, o, a, pos, n] = [0, 1, 2, 3, 4].map(|i| word(i) as usize);
+        if capacity == 0 || o == 0 || a == 0 || n > capacity || pos >= capacity {
+            return Err(bad("inconsistent sizes"));
+        }
+        if n < capacity && pos != n {
+            return Err(bad("inconsistent write position"));
+        }
+        let body = &rest[40..];
+        let floats = n
+            .checked_mul(2 * o + a + 1)
+            .ok_or_else(|| bad("sizes overflow"))?;
+        if body.len() != floats * 4 + 2 * n {
+            return Err(bad("truncated or padded data"));
+        }
+        let mut buf = Self::new(capacity, o, a)?;
+        let mut values = body[..floats * 4]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")));
+        for (dst, len) in [
+            (&mut buf.obs, n * o),
+            (&mut buf.next_obs, n * o),
+            (&mut buf.actions, n * a),
+            (&mut buf.rewards, n),
+        ] {
+            for (d, v) in dst[..len].iter_mut().zip(values.by_ref()) {
+                *d = v;
+            }
+        }
+        let flags = &body[floats * 4..];
+        for i in 0..n {
+            buf.terminated[i] = flags[i] != 0;
+            buf.truncated[i] = flags[n + i] != 0;
+        }
+        buf.pos = pos;
+        buf.len = n;
+        Ok(buf)
+    }
+
+    /// A copy with another capacity, oldest transitions first (dropping the oldest if it
+    /// shrinks): a resumed run may be asked for more steps than the first one planned.
+    pub fn resized(&self, capacity: usize) -> Result<Self> {
+        let mut out = Self::new(capacity, self.obs_size, self.action_size)?;
+        let (o, a) = (self.obs_size, self.action_size);
+        let oldest = if self.len < self.capacity {
+            0
+        } else {
+            self.pos
+        };
+        for k in 0..self.len {
+            let i = (oldest + k) % self.capacity;
+            out.push(Transition {
+                obs: &self.obs[i * o..(i + 1) * o],
+                action: &self.actions[i * a..(i + 1) * a],
+                reward: self.rewards[i],
+                next_obs: &self.next_obs[i * o..(i + 1) * o],
+                terminated: self.terminated[i],
+                truncated: self.truncated[i],
+            });
+        }
+        Ok(out)
+    }
+
+    /// Observation and action sizes.
+    pub fn sizes(&self) -> (usize, usize) {
+        (self.obs_size, self.action_size)
+    }
 }
+
+const BUFFER_MAGIC: &[u8; 8] = b"PEGRLRB1";
 
 #[cfg(test)]
 mod tests {
@@ -187,6 +325,67 @@ mod tests {
             let expected = if batch.rewards[i] == 1.0 { 1.0 } else { 0.0 };
             assert_eq!(batch.terminated[i], expected);
         }
+    }
+
+    #[test]
+    fn bytes_round_trip_exactly_and_reject_damage() {
+        let mut b = ReplayBuffer::new(5, 2, 1).unwrap();
+        for k in 0..7 {
+            push(&mut b, k as f32 + 0.25, k % 3 == 0, k % 2 == 0);
+        }
+        let bytes = b.to_bytes();
+        let c = ReplayBuffer::from_bytes(&bytes).unwrap();
+        assert_eq!(c.to_bytes(), bytes);
+        assert_eq!((c.len(), c.pos, c.capacity()), (5, 2, 5));
+        let x = b.sample(64, &mut StdRng::seed_from_u64(1));
+        let y = c.sample(64, &mut StdRng::seed_from_u64(1));
+        assert_eq!(
+            (x.obs, x.rewards, x.terminated),
+            (y.obs, y.rewards, y.terminated)
+        );
+        for i in 0..5 {
+            assert_eq!(b.truncated_at(i), c.truncated_at(i));
+        }
+        assert!(ReplayBuffer::from_bytes(&bytes[..bytes.len() - 1]).is_err());
+        assert!(ReplayBuffer::from_bytes(&bytes[..20]).is_err());
+        assert!(ReplayBuffer::from_bytes(b"PEGRLRB0rest").is_err());
+        let mut wrong = bytes.clone();
+        wrong[8 + 32] = 9; // len > capacity
+        assert!(ReplayBuffer::from_bytes(&wrong).is_err());
+    }
+
+    #[test]
+    fn resizing_keeps_the_newest_in_order() {
+        let mut b = ReplayBuffer::new(3, 2, 1).unwrap();
+        for k in 0..5 {
+            push(&mut b, k as f32, false, false);
+        }
+        let grown = b.resized(6).unwrap();
+        assert_eq!(grown.len(), 3);
+        assert_eq!(grown.rewards[..3], [2.0, 3.0, 4.0]);
+        let shrunk = b.resized(2).unwrap();
+        let mut r = shrunk.rewards.clone();
+        r.sort_by(f32::total_cmp);
+        assert_eq!(r, [3.0, 4.0]);
+    }
+
+    #[test]
+    fn mixed_batches_mark_the_demonstrations() {
+        let mut main = ReplayBuffer::new(10, 2, 1).unwrap();
+        let mut demos = ReplayBuffer::new(10, 2, 1).unwrap();
+        push(&mut main, 1.0, false, false);
+        push(&mut demos, 7.0, false, false);
+        let mut batch = Batch::default();
+        main.sample_mixed_into(&demos, 3, 8, &mut StdRng::seed_from_u64(0), &mut batch);
+        assert_eq!(batch.size, 8);
+        for i in 0..8 {
+            let from_demo = batch.rewards[i] == 7.0;
+            assert_eq!(batch.demo[i], if from_demo { 1.0 } else { 0.0 });
+            assert_eq!(from_demo, i >= 5);
+        }
+        main.sample_into(4, &mut StdRng::seed_from_u64(0), &mut batch);
+        assert_eq!((batch.size, batch.demo.len()), (4, 4));
+        assert!(batch.demo.iter().all(|&d| d == 0.0));
     }
 
     #[test]

@@ -47,6 +47,12 @@ pub struct SacConfig {
     pub critic_hidden: Vec<usize>,
     /// Adam epsilon. PyTorch/SB3 use 1e-8; Burn's default is 1e-5, so it is set explicitly.
     pub adam_eps: f32,
+    /// Weight of the Q-filtered behaviour-cloning term on demonstrated transitions (Nair et
+    /// al. 2018), relative to the batch's mean |Q| (as TD3+BC scales it). 0 = plain SAC.
+    pub bc_weight: f32,
+    /// Share of each minibatch drawn from the demonstrations (kept apart, never overwritten),
+    /// when a run has them.
+    pub demo_fraction: f32,
 }
 
 impl Default for SacConfig {
@@ -68,6 +74,8 @@ impl Default for SacConfig {
             actor_hidden: vec![64, 64],
             critic_hidden: vec![300, 400],
             adam_eps: 1e-8,
+            bc_weight: 0.0,
+            demo_fraction: 0.25,
         }
     }
 }
@@ -147,6 +155,15 @@ impl SacConfig {
             || self.critic_hidden.contains(&0)
         {
             return Err("actor_hidden and critic_hidden need at least one non-zero layer".into());
+        }
+        if !(self.bc_weight.is_finite() && self.bc_weight >= 0.0) {
+            return Err(format!("bc_weight must be ≥ 0, got {}", self.bc_weight));
+        }
+        if !(0.0..1.0).contains(&self.demo_fraction) {
+            return Err(format!(
+                "demo_fraction must be in [0, 1), got {}",
+                self.demo_fraction
+            ));
         }
         if let Some(t) = self.target_entropy
             && !t.is_finite()

@@ -48,6 +48,22 @@ pub fn actor_loss<B: Backend>(
     (log_prob.mul_scalar(alpha) - min_q).mean()
 }
 
+/// Q-filtered behaviour cloning (Nair et al. 2018): the mean squared distance between the
+/// policy's deterministic action and the demonstrated one, over the rows where `mask` is 1
+/// (demonstrations whose action the critic values above the policy's).
+///
+/// # Shapes
+/// `policy_action, demo_action: [batch, act]`, `mask: [batch, 1]` → `[1]`
+pub fn bc_loss<B: Backend>(
+    policy_action: Tensor<B, 2>,
+    demo_action: Tensor<B, 2>,
+    mask: Tensor<B, 2>,
+) -> Tensor<B, 1> {
+    let rows = mask.clone().sum().clamp_min(1.0);
+    let sq = (policy_action - demo_action).powi_scalar(2).sum_dim(1);
+    (sq * mask).sum() / rows
+}
+
 /// Value of the entropy-coefficient loss `−log α · (mean log π + H̄)`.
 pub fn entropy_coef_loss(log_alpha: f32, mean_log_prob: f32, target_entropy: f32) -> f32 {
     -log_alpha * (mean_log_prob + target_entropy)
@@ -63,6 +79,20 @@ pub fn entropy_coef_grad(mean_log_prob: f32, target_entropy: f32) -> f32 {
 mod tests {
     use super::*;
     type Inner = burn::backend::NdArray<f32>;
+
+    #[test]
+    fn bc_counts_only_masked_rows() {
+        let dev = Default::default();
+        let pi = Tensor::<Inner, 2>::from_floats([[0.0, 0.0], [1.0, 1.0], [0.5, 0.0]], &dev);
+        let demo = Tensor::<Inner, 2>::from_floats([[1.0, 0.0], [0.0, 0.0], [0.0, 0.0]], &dev);
+        let mask = Tensor::<Inner, 2>::from_floats([[1.0], [0.0], [1.0]], &dev);
+        let v: f32 = bc_loss(pi, demo, mask).into_scalar();
+        assert!((v - (1.0 + 0.25) / 2.0).abs() < 1e-6, "{v}");
+        let none = Tensor::<Inner, 2>::zeros([1, 1], &dev);
+        let one = Tensor::<Inner, 2>::ones([1, 2], &dev);
+        let v: f32 = bc_loss(one.clone(), one.neg(), none).into_scalar();
+        assert_eq!(v, 0.0);
+    }
 
     #[test]
     fn target_bootstraps_unless_terminated() {

@@ -17,7 +17,7 @@ use crate::sim::scripted::ScriptedPolicy;
 use crate::sim::task::OBSERVATION_SIZE;
 use crate::study::eval::{Deterministic, EvalReport, evaluate};
 use crate::study::plots::{self, ScenarioBar};
-use crate::study::train::{TrainOptions, train};
+use crate::study::train::{DEMO_EPISODES, DEMO_NOISE, TrainOptions, train_with_demonstrator};
 
 /// Checkpoint file names inside the checkpoints folder.
 pub const UR5E_MODEL: &str = "ur5e.mpk";
@@ -209,8 +209,11 @@ fn train_agent(
     opts.env_name = robot.to_string();
     opts.task_config = toml::to_string(task).unwrap_or_default();
     opts.resume = out.exists() && init.is_none();
+    opts.demo_episodes = DEMO_EPISODES;
+    opts.demo_noise = DEMO_NOISE;
+    let mut script = ScriptedPolicy::spiral(task);
     eprintln!("training {robot} for {steps} steps → {}", out.display());
-    train(&mut env, &sac, &opts)?;
+    train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))?;
     Ok(())
 }
 

@@ -15,15 +15,21 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use super::eval::{Deterministic, EvalReport, evaluate};
-use crate::env::{Environment, Outcome};
+use crate::env::{Environment, Outcome, Policy};
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::CheckpointInfo;
 use crate::sac::{
     Backend, Batch, LoadOptions, ReplayBuffer, SacAgent, SacConfig, Transition, UpdateStats,
 };
+
+/// Default demonstrations for a run from scratch on the peg-in-hole task: 50 scripted
+/// episodes (≈ 5k transitions) with action noise of std 0.1.
+pub const DEMO_EPISODES: usize = 50;
+pub const DEMO_NOISE: f32 = 0.1;
 
 /// Options of one training run.
 #[derive(Debug, Clone)]
@@ -54,6 +60,11 @@ pub struct TrainOptions {
     pub task_config: String,
     /// Show an indicatif progress bar.
     pub progress: bool,
+    /// From scratch only: episodes of the demonstrator (see [`train_with_demonstrator`]) put
+    /// in the replay buffer before the random warm-up. They count as environment steps.
+    pub demo_episodes: usize,
+    /// Standard deviation of the Gaussian noise added to each demonstrated action component.
+    pub demo_noise: f32,
 }
 
 impl TrainOptions {
@@ -72,6 +83,8 @@ impl TrainOptions {
             env_name: String::new(),
             task_config: String::new(),
             progress: true,
+            demo_episodes: 0,
+            demo_noise: 0.0,
         }
     }
 
@@ -161,6 +174,20 @@ pub fn train(
     config: &SacConfig,
     opts: &TrainOptions,
 ) -> Result<TrainSummary> {
+    train_with_demonstrator(env, config, opts, None)
+}
+
+/// [`train`], seeding the replay buffer of a run from scratch with `opts.demo_episodes`
+/// episodes of `demonstrator` (noisy actions, stored like any other transition; SAC is
+/// off-policy, so it learns from them as from its own). Without them the agent must stumble on
+/// the hole by chance before the success bonus reaches its critic: in the first session that
+/// had not happened once in 150k steps. Resumed and fine-tuned runs take no demonstrations.
+pub fn train_with_demonstrator(
+    env: &mut dyn Environment,
+    config: &SacConfig,
+    opts: &TrainOptions,
+    demonstrator: Option<&mut dyn Policy>,
+) -> Result<TrainSummary> {
     config.validate().map_err(Error::Invalid)?;
     let (obs_size, act_size) = (env.observation_size(), env.action_size());
     if opts.eval_episodes == 0 || opts.eval_episodes > env.eval_starts() {
@@ -224,9 +251,23 @@ pub fn train(
     let run_steps = opts.steps.saturating_sub(start_step);
     let capacity = cfg
         .buffer_size
-        .min(run_steps.max(1) as usize)
+        .min(opts.steps.max(1) as usize)
         .max(cfg.batch_size);
-    let mut buffer = ReplayBuffer::new(capacity, obs_size, act_size)?;
+    let buffer_file = opts.out.as_ref().map(|p| p.with_extension("buffer"));
+    let demos_file = opts.out.as_ref().map(|p| p.with_extension("demos"));
+    let mut buffer = match (&buffer_file, opts.resume) {
+        (Some(path), true) if path.is_file() => {
+            load_buffer(path, obs_size, act_size)?.resized(capacity)?
+        }
+        _ => ReplayBuffer::new(capacity, obs_size, act_size)?,
+    };
+    // Demonstrations live apart so that they are never overwritten and can be cloned.
+    let demo_capacity = (opts.demo_episodes * 1000).max(1);
+    let mut demos = match (&demos_file, opts.resume) {
+        (Some(path), true) if path.is_file() => load_buffer(path, obs_size, act_size)?,
+        _ => ReplayBuffer::new(demo_capacity, obs_size, act_size)?,
+    };
+    let demo_rows = (cfg.demo_fraction * cfg.batch_size as f32).round() as usize;
     let mut log = match opts.log_path() {
         Some(p) => Some(CsvLog::open(&p, opts.resume)?),
         None => None,
@@ -255,12 +296,65 @@ pub fn train(
     let mut evaluations = Vec::new();
     let mut eval_due = false;
     let mut episodes = 0u64;
-    let mut obs = env.reset(&mut rng)?;
-    let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
     let mut random_action = vec![0.0f32; act_size];
 
-    for step in start_step + 1..=opts.steps {
-        let action = if warmup && step <= cfg.learning_starts {
+    let mut demo_steps = 0u64;
+    if let (true, Some(demo)) = (warmup, demonstrator) {
+        let noise = Normal::new(0.0f32, opts.demo_noise.max(0.0))
+            .map_err(|e| Error::Invalid(format!("demo noise: {e}")))?;
+        for _ in 0..opts.demo_episodes {
+            if demo_steps >= run_steps {
+                break;
+            }
+            demo.begin_episode();
+            let mut obs = env.reset(&mut rng)?;
+            let (mut ret, mut len) = (0.0f64, 0u64);
+            loop {
+                let mut action = demo.act(&obs);
+                for x in action.iter_mut() {
+                    *x = (*x + noise.sample(&mut rng)).clamp(-1.0, 1.0);
+                }
+                let s = env.step(&action);
+                demos.push(Transition {
+                    obs: &obs,
+                    action: &action,
+                    reward: s.reward,
+                    next_obs: &s.observation,
+                    terminated: s.terminated,
+                    truncated: s.truncated,
+                });
+                ret += s.reward as f64;
+                len += 1;
+                demo_steps += 1;
+                if s.done() {
+                    episodes += 1;
+                    if let Some(log) = log.as_mut() {
+                        log.line(&format!(
+                            "demo,{},{episodes},{ret:.4},{len},{},{},,,,,,,",
+                            start_step + demo_steps,
+                            (s.outcome == Some(Outcome::Success)) as u8,
+                            outcome_name(s.outcome)
+                        ))?;
+                    }
+                    break;
+                }
+                if demo_steps >= run_steps {
+                    break;
+                }
+                obs = s.observation;
+            }
+        }
+        bar.set_position(start_step + demo_steps);
+    }
+    // `learning_starts` random steps follow the demonstrations, so the critic also sees
+    // what bad actions lead to.
+    let first_step = start_step + demo_steps + 1;
+
+    let mut obs = env.reset(&mut rng)?;
+    let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
+
+    for step in first_step..=opts.steps {
+        let action = if warmup && step <= start_step + demo_steps + cfg.learning_starts {
             for x in random_action.iter_mut() {
                 *x = rng.gen_range(-1.0..=1.0);
             }
@@ -283,13 +377,23 @@ pub fn train(
         // From scratch: learn after `learning_starts` (SB3: `num_timesteps > learning_starts`).
         // From a checkpoint: as soon as the fresh buffer holds one batch.
         let ready = if warmup {
-            step > cfg.learning_starts && !buffer.is_empty()
+            step > start_step + demo_steps + cfg.learning_starts
         } else {
             buffer.len() >= cfg.batch_size
         };
         if ready {
             for _ in 0..cfg.gradient_steps {
-                buffer.sample_into(cfg.batch_size, &mut rng, &mut batch);
+                if demos.is_empty() {
+                    buffer.sample_into(cfg.batch_size, &mut rng, &mut batch);
+                } else {
+                    buffer.sample_mixed_into(
+                        &demos,
+                        demo_rows,
+                        cfg.batch_size,
+                        &mut rng,
+                        &mut batch,
+                    );
+                }
                 last = Some(agent.update(&batch));
             }
         }
@@ -339,6 +443,10 @@ pub fn train(
             && step % opts.checkpoint_every == 0
             && let Some(out) = &opts.out
         {
+            save_buffer(&buffer, buffer_file.as_deref())?;
+            if !demos.is_empty() {
+                save_buffer(&demos, demos_file.as_deref())?;
+            }
             agent.save(out, &info(step))?;
         }
         bar.set_position(step);
@@ -356,6 +464,10 @@ pub fn train(
         sps,
     )?;
     if let Some(out) = &opts.out {
+        save_buffer(&buffer, buffer_file.as_deref())?;
+        if !demos.is_empty() {
+            save_buffer(&demos, demos_file.as_deref())?;
+        }
         agent.save(out, &info(opts.steps.max(start_step)))?;
     }
     Ok(TrainSummary {
@@ -368,6 +480,31 @@ pub fn train(
         checkpoint: opts.out.clone(),
         last_update: last,
     })
+}
+
+/// The replay buffer saved beside a checkpoint (`<out>.buffer`), for exact resumes.
+fn load_buffer(path: &Path, obs_size: usize, act_size: usize) -> Result<ReplayBuffer> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let buffer = ReplayBuffer::from_bytes(&bytes)
+        .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+    if buffer.sizes() != (obs_size, act_size) {
+        return Err(Error::Invalid(format!(
+            "{}: replay buffer holds sizes {:?}, the environment has ({obs_size}, {act_size})",
+            path.display(),
+            buffer.sizes()
+        )));
+    }
+    Ok(buffer)
+}
+
+fn save_buffer(buffer: &ReplayBuffer, path: Option<&Path>) -> Result<()> {
+    match path {
+        Some(p) => crate::sac::checkpoint::write_atomic(p, &buffer.to_bytes()),
+        None => Ok(()),
+    }
 }
 
 /// `config` with the network sizes (which a checkpoint fixes) taken from `stored`.
