@@ -8,15 +8,18 @@ OUT="$(mktemp -d)"
 trap 'rm -rf "$OUT"' EXIT
 
 echo "== smoke: train UR5e from scratch"
-$BIN train --robot ur5e --steps 2500 --seed 1 --out "$OUT/ur5e.mpk" \
+$BIN train --robot ur5e --steps 2500 --seed 1 --out "$OUT/ur5e.mpk" --demos 5 \
   --eval-every 1250 --eval-episodes 3 --checkpoint-every 1000 --quiet
 test -s "$OUT/ur5e.mpk" && test -s "$OUT/ur5e.csv"
+test "$(grep -c '^demo,' "$OUT/ur5e.csv")" = 5
+test -s "$OUT/ur5e.buffer" && test -s "$OUT/ur5e.demos"
 
 echo "== smoke: resume it for 500 more steps (same log)"
 lines_before=$(wc -l < "$OUT/ur5e.csv")
 $BIN train --robot ur5e --steps 3000 --seed 1 --out "$OUT/ur5e.mpk" --resume \
   --eval-every 0 --eval-episodes 3 --quiet
 test "$(wc -l < "$OUT/ur5e.csv")" -gt "$lines_before"
+test "$(grep -c '^demo,' "$OUT/ur5e.csv")" = 5   # a resumed run takes no new demonstrations
 
 echo "== smoke: evaluate it"
 $BIN eval --robot ur5e --model "$OUT/ur5e.mpk" --episodes 3 --json > "$OUT/eval.json"
