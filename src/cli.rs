@@ -276,6 +276,7 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     opts.checkpoint_every = args.checkpoint_every;
     opts.init = args.init.clone();
     opts.keep_optimizer = args.keep_optimizer;
+    opts.keep_best = true;
     opts.resume = args.resume;
     opts.env_name = args.robot.clone();
     opts.task_config = toml::to_string(&task).context("serialize task config")?;

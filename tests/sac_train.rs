@@ -191,3 +191,39 @@ fn demonstrations_fill_the_buffer_from_scratch_only() {
     train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
     assert_eq!(calls.get(), 400, "a resumed run takes no demonstrations");
 }
+
+/// With `keep_best` every periodic evaluation is followed by a validation on fixed
+/// training-distribution starts, and the agent that validated best is kept apart.
+#[test]
+fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
+    let dir = tmp_dir("best");
+    let out = dir.join("run.mpk");
+    let mut env = Pendulum::new(3);
+    let mut opts = TrainOptions::new(600, 5);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_every = 200;
+    opts.eval_episodes = 2;
+    opts.keep_best = true;
+    train(&mut env, &tiny(), &opts).unwrap();
+    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    let valid: Vec<&str> = csv.lines().filter(|l| l.starts_with("valid,")).collect();
+    let evals = csv.lines().filter(|l| l.starts_with("eval,")).count();
+    assert_eq!(valid.len(), evals, "one validation per evaluation");
+    let best = pegrl::study::train::best_path(&out);
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.with_extension("best.json")).unwrap())
+            .unwrap();
+    let step = record["step"].as_u64().unwrap();
+    assert_eq!(read_meta(&best).unwrap().env_steps, step);
+    // Pendulum episodes never succeed and always last 200 steps: every validation ties, and
+    // a tie keeps the earlier agent.
+    assert_eq!(step, 200);
+    assert!(valid[0].starts_with("valid,200,"));
+
+    // Validation starts are not the test starts.
+    let mut agent_policy = |o: &[f32]| vec![-o[2].clamp(-1.0, 1.0)];
+    let test = evaluate(&mut env, &mut agent_policy, 2).unwrap();
+    let val = pegrl::study::eval::validate(&mut env, &mut agent_policy, 2, 7).unwrap();
+    assert_ne!(test.returns, val.returns);
+}

@@ -1,6 +1,8 @@
 //! Evaluation of any [`Policy`] over an environment's first N fixed starts
 //! (SB3 `common/evaluation.py` `evaluate_policy`, deterministic), as a serializable report.
 
+use rand::SeedableRng;
+use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
 use crate::env::{Environment, Outcome};
@@ -65,13 +67,45 @@ pub fn evaluate(
             env.eval_starts()
         )));
     }
+    evaluate_from(env, policy, episodes, &mut |env, index| {
+        env.reset_eval(index)
+    })
+}
+
+/// Like [`evaluate`], from `episodes` training-distribution starts drawn with seeds
+/// `seed, seed + 1, …`: fixed validation starts apart from the 100 test starts, for choosing
+/// a checkpoint without looking at the test set.
+pub fn validate(
+    env: &mut dyn Environment,
+    policy: &mut dyn Policy,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalReport> {
+    if episodes == 0 {
+        return Err(Error::Invalid(
+            "validation needs at least one episode".into(),
+        ));
+    }
+    evaluate_from(env, policy, episodes, &mut |env, index| {
+        env.reset(&mut StdRng::seed_from_u64(seed.wrapping_add(index as u64)))
+    })
+}
+
+type ResetFn<'a> = dyn FnMut(&mut dyn Environment, usize) -> Result<Vec<f32>> + 'a;
+
+fn evaluate_from(
+    env: &mut dyn Environment,
+    policy: &mut dyn Policy,
+    episodes: usize,
+    reset: &mut ResetFn<'_>,
+) -> Result<EvalReport> {
     let mut r = EvalReport {
         episodes,
         ..Default::default()
     };
     let mut peaks = Vec::with_capacity(episodes);
     for index in 0..episodes {
-        let mut obs = env.reset_eval(index)?;
+        let mut obs = reset(env, index)?;
         policy.begin_episode();
         let (mut ret, mut len, mut peak) = (0.0f64, 0usize, 0.0f64);
         let outcome = loop {

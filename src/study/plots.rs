@@ -154,6 +154,8 @@ pub struct TrainingCurve {
     pub returns: Vec<(f64, f64)>,
     /// (env step, evaluation success %) per periodic evaluation.
     pub eval_success: Vec<(f64, f64)>,
+    /// Training speed (env steps/s, averaged over the run segment) at the last evaluation.
+    pub steps_per_s: Option<f64>,
 }
 
 /// Read a training log written by `study::train` (columns found by header name).
@@ -172,6 +174,7 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
     );
     let ret = col("episode_return").ok_or_else(|| bad("no `episode_return` column"))?;
     let eval = col("eval_success_pct").ok_or_else(|| bad("no `eval_success_pct` column"))?;
+    let speed = col("steps_per_s");
     let mut curve = TrainingCurve {
         label: label.to_string(),
         ..Default::default()
@@ -188,6 +191,9 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
             (Some("eval"), Some(s)) => {
                 if let Some(e) = num(eval) {
                     curve.eval_success.push((s, e));
+                }
+                if let Some(v) = speed.and_then(num) {
+                    curve.steps_per_s = Some(v);
                 }
             }
             _ => {}

@@ -209,6 +209,7 @@ fn train_agent(
     opts.env_name = robot.to_string();
     opts.task_config = toml::to_string(task).unwrap_or_default();
     opts.resume = out.exists() && init.is_none();
+    opts.keep_best = true;
     opts.demo_episodes = DEMO_EPISODES;
     opts.demo_noise = DEMO_NOISE;
     let mut script = ScriptedPolicy::spiral(task);
@@ -362,7 +363,7 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
 /// 99 %, and the last evaluation.
 pub fn training_table(curves: &[plots::TrainingCurve]) -> String {
     let mut s = String::from(
-        "| run | env steps | first periodic eval ≥ 95 % at step | first ≥ 99 % | last periodic eval success % |\n|---|---|---|---|---|\n",
+        "| run | env steps | first periodic eval ≥ 95 % at step | first ≥ 99 % | last periodic eval success % | steps/s (last segment) |\n|---|---|---|---|---|---|\n",
     );
     for c in curves {
         let at = |p: f64| {
@@ -370,7 +371,7 @@ pub fn training_table(curves: &[plots::TrainingCurve]) -> String {
                 .map_or("not reached".to_string(), |v| format!("{v:.0}"))
         };
         s += &format!(
-            "| {} | {:.0} | {} | {} | {} |\n",
+            "| {} | {:.0} | {} | {} | {} | {} |\n",
             c.label,
             c.last_step(),
             at(95.0),
@@ -378,6 +379,7 @@ pub fn training_table(curves: &[plots::TrainingCurve]) -> String {
             c.eval_success
                 .last()
                 .map_or("–".into(), |p| format!("{:.0}", p.1)),
+            c.steps_per_s.map_or("–".into(), |v| format!("{v:.0}")),
         );
     }
     s

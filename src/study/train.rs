@@ -18,7 +18,7 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use super::eval::{Deterministic, EvalReport, evaluate};
+use super::eval::{Deterministic, EvalReport, evaluate, validate};
 use crate::env::{Environment, Outcome, Policy};
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::CheckpointInfo;
@@ -65,6 +65,36 @@ pub struct TrainOptions {
     pub demo_episodes: usize,
     /// Standard deviation of the Gaussian noise added to each demonstrated action component.
     pub demo_noise: f32,
+    /// At each periodic evaluation also run `eval_episodes` validation episodes (fixed
+    /// training-distribution starts, not the test starts) and keep the agent that did best
+    /// there as `<out>.best.mpk` (success first, then fewer steps). SB3's EvalCallback keeps
+    /// a best model the same way; SAC's evaluation success swings by tens of points between
+    /// checkpoints here.
+    pub keep_best: bool,
+}
+
+/// Seed of the first validation start (`validate`); far from any training seed's stream.
+pub const VALIDATION_SEED: u64 = 0x5EED_0000_0000;
+
+/// The best validation result so far, kept beside the best checkpoint so a resumed run
+/// knows what to beat.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct BestRecord {
+    pub step: u64,
+    pub success_pct: f64,
+    pub mean_steps: f64,
+}
+
+impl BestRecord {
+    fn beaten_by(&self, r: &EvalReport) -> bool {
+        r.success_rate_pct > self.success_pct
+            || (r.success_rate_pct == self.success_pct && r.mean_steps < self.mean_steps)
+    }
+}
+
+/// Where the best agent of a run is kept.
+pub fn best_path(out: &Path) -> PathBuf {
+    out.with_extension("best.mpk")
 }
 
 impl TrainOptions {
@@ -85,6 +115,7 @@ impl TrainOptions {
             progress: true,
             demo_episodes: 0,
             demo_noise: 0.0,
+            keep_best: false,
         }
     }
 
@@ -350,6 +381,10 @@ pub fn train_with_demonstrator(
     // what bad actions lead to.
     let first_step = start_step + demo_steps + 1;
 
+    let mut best = match &opts.out {
+        Some(out) if opts.resume && best_json_path(out).is_file() => Some(read_best(out)?),
+        _ => None,
+    };
     let mut obs = env.reset(&mut rng)?;
     let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
 
@@ -429,8 +464,18 @@ pub fn train_with_demonstrator(
             if eval_due {
                 eval_due = false;
                 let report = evaluate(env, &mut Deterministic(&mut agent), opts.eval_episodes)?;
-                log_eval(log.as_mut(), step, episodes, &report, sps)?;
+                log_eval(log.as_mut(), "eval", step, episodes, &report, sps)?;
                 evaluations.push((step, report));
+                if let (true, Some(out)) = (opts.keep_best, &opts.out) {
+                    let v = validate(
+                        env,
+                        &mut Deterministic(&mut agent),
+                        opts.eval_episodes,
+                        VALIDATION_SEED,
+                    )?;
+                    log_eval(log.as_mut(), "valid", step, episodes, &v, sps)?;
+                    keep_if_best(&mut best, &v, &agent, out, &info(step))?;
+                }
             }
             obs = env.reset(&mut rng)?;
             ep_return = 0.0;
@@ -458,11 +503,23 @@ pub fn train_with_demonstrator(
     let final_eval = evaluate(env, &mut Deterministic(&mut agent), opts.eval_episodes)?;
     log_eval(
         log.as_mut(),
+        "eval",
         opts.steps.max(start_step),
         episodes,
         &final_eval,
         sps,
     )?;
+    let end_step = opts.steps.max(start_step);
+    if let (true, Some(out)) = (opts.keep_best, &opts.out) {
+        let v = validate(
+            env,
+            &mut Deterministic(&mut agent),
+            opts.eval_episodes,
+            VALIDATION_SEED,
+        )?;
+        log_eval(log.as_mut(), "valid", end_step, episodes, &v, sps)?;
+        keep_if_best(&mut best, &v, &agent, out, &info(end_step))?;
+    }
     if let Some(out) = &opts.out {
         save_buffer(&buffer, buffer_file.as_deref())?;
         if !demos.is_empty() {
@@ -516,8 +573,47 @@ fn merge_sizes(config: &SacConfig, stored: &SacConfig) -> SacConfig {
     }
 }
 
+/// Save `agent` as the run's best when its validation `v` beats the record so far.
+fn keep_if_best(
+    best: &mut Option<BestRecord>,
+    v: &EvalReport,
+    agent: &SacAgent<Backend>,
+    out: &Path,
+    info: &CheckpointInfo,
+) -> Result<()> {
+    if best.is_some_and(|b| !b.beaten_by(v)) {
+        return Ok(());
+    }
+    let record = BestRecord {
+        step: info.env_steps,
+        success_pct: v.success_rate_pct,
+        mean_steps: v.mean_steps,
+    };
+    agent.save(&best_path(out), info)?;
+    let json = serde_json::to_vec_pretty(&record)
+        .map_err(|e| Error::Invalid(format!("best record: {e}")))?;
+    crate::sac::checkpoint::write_atomic(&best_json_path(out), &json)?;
+    *best = Some(record);
+    Ok(())
+}
+
+fn best_json_path(out: &Path) -> PathBuf {
+    out.with_extension("best.json")
+}
+
+fn read_best(out: &Path) -> Result<BestRecord> {
+    let path = best_json_path(out);
+    let text = std::fs::read_to_string(&path).map_err(|source| Error::Io {
+        path: path.clone(),
+        source,
+    })?;
+    serde_json::from_str(&text)
+        .map_err(|e| Error::Invalid(format!("{}: unreadable best record: {e}", path.display())))
+}
+
 fn log_eval(
     log: Option<&mut CsvLog>,
+    kind: &str,
     step: u64,
     episodes: u64,
     r: &EvalReport,
@@ -525,9 +621,32 @@ fn log_eval(
 ) -> Result<()> {
     if let Some(log) = log {
         log.line(&format!(
-            "eval,{step},{episodes},,,,,,,,{sps:.1},{:.2},{:.2},{:.4}",
+            "{kind},{step},{episodes},,,,,,,,{sps:.1},{:.2},{:.2},{:.4}",
             r.success_rate_pct, r.mean_steps, r.mean_return
         ))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn best_is_more_success_then_fewer_steps() {
+        let record = BestRecord {
+            step: 1,
+            success_pct: 50.0,
+            mean_steps: 100.0,
+        };
+        let report = |success_rate_pct, mean_steps| EvalReport {
+            success_rate_pct,
+            mean_steps,
+            ..Default::default()
+        };
+        assert!(record.beaten_by(&report(55.0, 150.0)));
+        assert!(record.beaten_by(&report(50.0, 90.0)));
+        assert!(!record.beaten_by(&report(50.0, 100.0)));
+        assert!(!record.beaten_by(&report(45.0, 10.0)));
+    }
 }
