@@ -12,13 +12,11 @@ setup:
 build: setup
 	$(CARGO) build --release
 
-# Evaluate the shipped UR5e checkpoint on the 100 fixed starts (when one ships), and the
-# scripted baseline on both arms.
+# Evaluate the shipped UR5e checkpoint on the 100 fixed starts, then the whole study (the
+# five transfer scenarios and the scripted baselines; table and charts in results/).
 run: build
-	@if [ -f checkpoints/ur5e.mpk ]; then $(BIN) eval --robot ur5e; \
-	else echo "no trained checkpoint ships yet (checkpoints/ur5e.mpk): see README, Results"; fi
-	$(BIN) eval --robot ur5e --policy scripted
-	$(BIN) eval --robot panda --policy scripted
+	$(BIN) eval --robot ur5e
+	$(BIN) study
 
 # All tests (release: several of them train or simulate), formatting and lints.
 test: setup
