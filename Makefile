@@ -16,7 +16,8 @@ build: setup
 # five transfer scenarios and the scripted baselines; table and charts in results/).
 run: build
 	$(BIN) eval --robot ur5e
-	$(BIN) study
+	@if [ -f checkpoints/panda.mpk ] && [ -f checkpoints/panda_from_ur5e.mpk ]; then $(BIN) study; \
+	else echo "checkpoints/panda.mpk or panda_from_ur5e.mpk missing: study skipped"; fi
 
 # All tests (release: several of them train or simulate), formatting and lints.
 test: setup
