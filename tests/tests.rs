@@ -3,6 +3,7 @@
 mod sac_agent;
 mod sac_checkpoint;
 mod sac_train;
+mod shipped;
 mod sim_env;
 mod sim_models;
 mod study;

@@ -1,0 +1,33 @@
+//! The shipped checkpoints are real policies: on the first ten fixed evaluation starts of its
+//! arm (deterministic policy, the same starts as `pegrl eval`) each inserts the peg at least as
+//! often as the README's 100-start figure implies, allowing one start of slack for
+//! floating-point differences between machines.
+
+use pegrl::config::{TaskConfig, project_root};
+use pegrl::study::scenarios::{self, evaluate_model, evaluate_script};
+
+const STARTS: usize = 10;
+
+fn check(robot: &str, model: &str, min_successes: usize) -> (f64, f64) {
+    let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+    let path = project_root().join("checkpoints").join(model);
+    let learned = evaluate_model(robot, &path, STARTS, &task).unwrap();
+    let script = evaluate_script(robot, true, STARTS, &task).unwrap();
+    eprintln!(
+        "{model} on {robot}: {}/{STARTS} in {:.1} steps (scripted search {}/{STARTS} in {:.1})",
+        learned.successes, learned.mean_steps, script.successes, script.mean_steps
+    );
+    assert!(
+        learned.successes >= min_successes,
+        "{model} on {robot}: {}/{STARTS} successes, expected ≥ {min_successes}: {:?}",
+        learned.successes,
+        learned.outcomes
+    );
+    (learned.mean_steps, script.mean_steps)
+}
+
+#[test]
+fn shipped_ur5e_policy_inserts_faster_than_the_scripted_search() {
+    let (learned, script) = check("ur5e", scenarios::UR5E_MODEL, STARTS - 1);
+    assert!(learned < script, "{learned} vs scripted {script} steps");
+}
