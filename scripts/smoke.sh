@@ -27,9 +27,10 @@ grep -q '"episodes": 3' "$OUT/eval.json"
 
 echo "== smoke: fine-tune on the Panda (input untouched)"
 sum_before=$(sha256sum "$OUT/ur5e.mpk" | cut -d' ' -f1)
-$BIN train --robot panda --init "$OUT/ur5e.mpk" --steps 1000 --seed 2 \
+$BIN train --robot panda --init "$OUT/ur5e.mpk" --steps 1000 --seed 2 --demos 3 \
   --out "$OUT/panda_from_ur5e.mpk" --eval-every 0 --eval-episodes 3 --quiet
 test "$(sha256sum "$OUT/ur5e.mpk" | cut -d' ' -f1)" = "$sum_before"
+test "$(grep -c '^demo,' "$OUT/panda_from_ur5e.csv")" = 3   # fine-tuning takes its own demonstrations
 $BIN eval --robot panda --model "$OUT/panda_from_ur5e.mpk" --episodes 3
 
 echo "== smoke: bad input is one line and exit code 2 (and an existing checkpoint is never overwritten)"

@@ -82,7 +82,7 @@ pub struct TrainArgs {
     /// Checkpoint every N steps.
     #[arg(long, default_value_t = 5_000)]
     pub checkpoint_every: u64,
-    /// From scratch: episodes of the scripted search put in the replay buffer first.
+    /// Episodes of the scripted search kept as demonstrations (from scratch and fine-tuning).
     #[arg(long, default_value_t = DEMO_EPISODES)]
     pub demos: usize,
     /// Gaussian noise (std, in action units) added to the demonstrated actions.

@@ -158,10 +158,10 @@ fn bad_options_are_errors() {
     assert!(train(&mut env, &tiny(), &opts).is_err());
 }
 
-/// Demonstrations go first, count as steps, are logged as `demo` rows, and are taken only by a
-/// run from scratch (not when resuming).
+/// Demonstrations go first, count as steps, are logged as `demo` rows, and are taken by a run
+/// from scratch and by a fine-tuning run, not when resuming.
 #[test]
-fn demonstrations_fill_the_buffer_from_scratch_only() {
+fn demonstrations_fill_the_buffer_except_on_resume() {
     let dir = tmp_dir("demo");
     let out = dir.join("demo.mpk");
     let mut env = Pendulum::new(5);
@@ -190,6 +190,16 @@ fn demonstrations_fill_the_buffer_from_scratch_only() {
     opts.resume = true;
     train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
     assert_eq!(calls.get(), 400, "a resumed run takes no demonstrations");
+
+    opts.resume = false;
+    opts.init = Some(out.clone());
+    opts.out = Some(dir.join("tuned.mpk"));
+    opts.steps = 500;
+    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
+    assert_eq!(calls.get(), 800, "a fine-tuning run takes its own demonstrations");
+    assert_eq!(s.steps, 500);
+    let csv = std::fs::read_to_string(dir.join("tuned.csv")).unwrap();
+    assert_eq!(csv.lines().filter(|l| l.starts_with("demo,")).count(), 2);
 }
 
 /// With `keep_best` every periodic evaluation is followed by a validation on fixed

@@ -60,8 +60,8 @@ pub struct TrainOptions {
     pub task_config: String,
     /// Show an indicatif progress bar.
     pub progress: bool,
-    /// From scratch only: episodes of the demonstrator (see [`train_with_demonstrator`]) put
-    /// in the replay buffer before the random warm-up. They count as environment steps.
+    /// Not on resume: episodes of the demonstrator (see [`train_with_demonstrator`]) put in
+    /// their own buffer before the first step. They count as environment steps.
     pub demo_episodes: usize,
     /// Standard deviation of the Gaussian noise added to each demonstrated action component.
     pub demo_noise: f32,
@@ -212,7 +212,9 @@ pub fn train(
 /// episodes of `demonstrator` (noisy actions, stored like any other transition; SAC is
 /// off-policy, so it learns from them as from its own). Without them the agent must stumble on
 /// the hole by chance before the success bonus reaches its critic: in the first session that
-/// had not happened once in 150k steps. Resumed and fine-tuned runs take no demonstrations.
+/// had not happened once in 150k steps. Fine-tuned runs take them too (on the new robot, so
+/// scratch and fine-tuned runs see the same demonstrations and differ only in the initial
+/// agent); resumed runs take none, their demonstrations are reloaded from `<out>.demos`.
 pub fn train_with_demonstrator(
     env: &mut dyn Environment,
     config: &SacConfig,
@@ -330,7 +332,7 @@ pub fn train_with_demonstrator(
     let mut random_action = vec![0.0f32; act_size];
 
     let mut demo_steps = 0u64;
-    if let (true, Some(demo)) = (warmup, demonstrator) {
+    if let (false, Some(demo)) = (opts.resume, demonstrator) {
         let noise = Normal::new(0.0f32, opts.demo_noise.max(0.0))
             .map_err(|e| Error::Invalid(format!("demo noise: {e}")))?;
         for _ in 0..opts.demo_episodes {
