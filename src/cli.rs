@@ -12,7 +12,7 @@ use pegrl::env::Policy;
 use pegrl::sac::SacConfig;
 use pegrl::sac::{Backend, SacAgent};
 use pegrl::sim::PegInHoleEnv;
-use pegrl::sim::scripted::ScriptedPolicy;
+use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::study::eval::EvalReport;
 use pegrl::study::eval::evaluate;
 use pegrl::study::train::{DEMO_EPISODES, DEMO_NOISE, TrainOptions, train_with_demonstrator};
@@ -88,9 +88,24 @@ pub struct TrainArgs {
     /// Gaussian noise (std, in action units) added to the demonstrated actions.
     #[arg(long, default_value_t = DEMO_NOISE)]
     pub demo_noise: f32,
+    /// The scripted search that demonstrates.
+    #[arg(long, value_enum, default_value_t = Demonstrator::Spiral)]
+    pub demonstrator: Demonstrator,
+    /// Update only the critics up to this env step (the actor acts but does not learn); for
+    /// fine-tuning, so the new robot's critic steers the actor. 0: off.
+    #[arg(long, default_value_t = 0)]
+    pub critic_only_until: u64,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Demonstrator {
+    /// Spiral search around the given goal.
+    Spiral,
+    /// Moment-guided search (spiral where the moment says nothing).
+    Moment,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -101,6 +116,8 @@ pub enum PolicyKind {
     Scripted,
     /// Straight descent onto the given goal, no search.
     Straight,
+    /// The scripted search guided by the moment about the tip (spiral where there is none).
+    Moment,
 }
 
 /// Which policy acts, on which arm, with which task.
@@ -133,6 +150,7 @@ impl PolicyArgs {
             PolicyKind::Model => format!("model {}", self.model_path().display()),
             PolicyKind::Scripted => "scripted spiral search".into(),
             PolicyKind::Straight => "straight descent".into(),
+            PolicyKind::Moment => "moment-guided search".into(),
         }
     }
 
@@ -144,6 +162,7 @@ impl PolicyArgs {
         let policy: Box<dyn Policy> = match self.policy {
             PolicyKind::Model => Box::new(AgentPolicy(scenarios::load_agent(&self.model_path())?)),
             PolicyKind::Scripted => Box::new(ScriptedPolicy::spiral(&task)),
+            PolicyKind::Moment => Box::new(ScriptedPolicy::new(&task, ScriptParams::moment())),
             PolicyKind::Straight => Box::new(ScriptedPolicy::straight(&task)),
         };
         Ok((env, policy))
@@ -277,6 +296,7 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     opts.init = args.init.clone();
     opts.keep_optimizer = args.keep_optimizer;
     opts.keep_best = true;
+    opts.critic_only_until = args.critic_only_until;
     opts.resume = args.resume;
     opts.env_name = args.robot.clone();
     opts.task_config = toml::to_string(&task).context("serialize task config")?;
@@ -286,7 +306,10 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     }
     opts.demo_episodes = args.demos;
     opts.demo_noise = args.demo_noise;
-    let mut script = ScriptedPolicy::spiral(&task);
+    let mut script = match args.demonstrator {
+        Demonstrator::Spiral => ScriptedPolicy::spiral(&task),
+        Demonstrator::Moment => ScriptedPolicy::new(&task, ScriptParams::moment()),
+    };
     let summary = train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))?;
     let e = &summary.final_eval;
     println!(

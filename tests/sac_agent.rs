@@ -191,3 +191,33 @@ fn same_seed_same_updates() {
     };
     assert_eq!(run(), run());
 }
+
+/// `update_critic` fits the critics (loss falls, targets follow) and leaves the actor and the
+/// entropy coefficient exactly as they were.
+#[test]
+fn critic_only_updates_leave_actor_and_alpha_untouched() {
+    let mut agent = SacAgent::<Backend>::new(small_config(), 6, 2, 3, &Default::default()).unwrap();
+    let b = random_batch(6, 2, 64, 9);
+    let obs = [0.1, -0.2, 0.3, 0.0, 0.5, -0.5];
+    let (action_before, log_alpha_before) = (agent.act(&obs, true), agent.log_alpha());
+    let target_before = q_values(agent.target_critic(), &b.obs, &b.actions, 6, 2);
+    let first = agent.update_critic(&b);
+    let mut last = first;
+    for _ in 0..200 {
+        last = agent.update_critic(&b);
+    }
+    assert!(last.actor_loss.is_nan(), "no actor loss is computed");
+    assert!(
+        last.critic_loss < 0.3 * first.critic_loss,
+        "{first:?} -> {last:?}"
+    );
+    assert_eq!(agent.act(&obs, true), action_before);
+    assert_eq!(agent.log_alpha(), log_alpha_before);
+    assert_ne!(
+        q_values(agent.target_critic(), &b.obs, &b.actions, 6, 2),
+        target_before
+    );
+    // A full update then moves the actor.
+    agent.update(&b);
+    assert_ne!(agent.act(&obs, true), action_before);
+}

@@ -196,7 +196,11 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
     opts.out = Some(dir.join("tuned.mpk"));
     opts.steps = 500;
     let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
-    assert_eq!(calls.get(), 800, "a fine-tuning run takes its own demonstrations");
+    assert_eq!(
+        calls.get(),
+        800,
+        "a fine-tuning run takes its own demonstrations"
+    );
     assert_eq!(s.steps, 500);
     let csv = std::fs::read_to_string(dir.join("tuned.csv")).unwrap();
     assert_eq!(csv.lines().filter(|l| l.starts_with("demo,")).count(), 2);

@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 use pegrl::config::{RobotProfile, TaskConfig, default_eval_starts_path, load_eval_starts};
 use pegrl::sim::PegInHoleEnv;
-use pegrl::sim::scripted::ScriptedPolicy;
+use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::{Environment, Outcome, Policy};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 
@@ -164,6 +164,33 @@ fn scripted_search_inserts_where_straight_descent_fails() {
         assert!(
             ok_straight <= 10,
             "{robot}: straight descent inserted {ok_straight}/20: the hole-position error is too small"
+        );
+    }
+}
+
+/// The moment-guided search (the demonstrator of the shipped Panda runs) inserts as reliably
+/// as the spiral and sooner: the moment about the tip says which way the hole is.
+#[test]
+fn moment_guided_search_inserts_sooner_than_the_spiral() {
+    let task = task();
+    for robot in ["ur5e", "panda"] {
+        let mut e = env(robot);
+        let mut spiral = ScriptedPolicy::spiral(&task);
+        let mut moment = ScriptedPolicy::new(&task, ScriptParams::moment());
+        let (mut ok, mut steps_moment, mut steps_spiral) = (0, 0, 0);
+        for i in 0..20 {
+            let (o, n, _) = run(&mut e, &mut moment, i);
+            let (o_spiral, n_spiral, _) = run(&mut e, &mut spiral, i);
+            if o == Outcome::Success && o_spiral == Outcome::Success {
+                ok += 1;
+                steps_moment += n;
+                steps_spiral += n_spiral;
+            }
+        }
+        assert!(ok >= 18, "{robot}: both inserted on {ok}/20 starts");
+        assert!(
+            steps_moment < steps_spiral,
+            "{robot}: moment {steps_moment} steps vs spiral {steps_spiral} on the same starts"
         );
     }
 }

@@ -258,6 +258,17 @@ impl<B: AutodiffBackend> SacAgent<B> {
 
     /// One SAC gradient step on `batch` (SB3 `SAC.train`, one iteration of its loop).
     pub fn update(&mut self, batch: &Batch) -> UpdateStats {
+        self.update_parts(batch, true)
+    }
+
+    /// A gradient step of the critics (and their targets) alone: actor and entropy
+    /// coefficient stay as they are. Fine-tuning on a new robot starts with these, so the
+    /// actor is first steered by a critic that has seen the new robot (`actor_loss` is NaN).
+    pub fn update_critic(&mut self, batch: &Batch) -> UpdateStats {
+        self.update_parts(batch, false)
+    }
+
+    fn update_parts(&mut self, batch: &Batch, train_actor: bool) -> UpdateStats {
         let n = batch.size;
         let (o, a) = (self.obs_size, self.action_size);
         let device = self.device.clone();
@@ -294,13 +305,15 @@ impl<B: AutodiffBackend> SacAgent<B> {
         //    losses of this step use α before its update).
         let alpha = self.log_alpha.exp();
         let alpha_loss = entropy_coef_loss(self.log_alpha, mean_log_prob, target_entropy);
-        let grad = entropy_coef_grad(mean_log_prob, target_entropy);
-        self.alpha_optim.step(
-            &mut self.log_alpha,
-            grad,
-            self.config.entropy_lr,
-            self.config.adam_eps as f64,
-        );
+        if train_actor {
+            let grad = entropy_coef_grad(mean_log_prob, target_entropy);
+            self.alpha_optim.step(
+                &mut self.log_alpha,
+                grad,
+                self.config.entropy_lr,
+                self.config.adam_eps as f64,
+            );
+        }
 
         // 3. Soft Bellman target, entirely on the inner backend (SB3 `th.no_grad()`).
         let actor_inner = self.actor.valid();
@@ -330,6 +343,50 @@ impl<B: AutodiffBackend> SacAgent<B> {
         // 5. Actor step through the updated critics (SB3 evaluates them after the critic
         //    step). `no_grad()` makes the critic weights constants: the gradient reaches the
         //    actions, and no critic weight gradients are built (notes: ~4 ms saved).
+        let actor_loss_value = if train_actor {
+            self.actor_step(
+                obs,
+                actions_pi,
+                log_prob,
+                alpha,
+                policy_action,
+                demo_actions,
+                batch,
+            )
+        } else {
+            f32::NAN
+        };
+
+        // 6. Target critics (SB3 `target_update_interval` = 1).
+        let placeholder = self.critic_placeholder().valid();
+        let target = std::mem::replace(&mut self.target, placeholder);
+        let (target, _missing) =
+            soft_update::<B, TwinCritic<B>>(target, &self.critic, self.config.tau);
+        self.target = target;
+
+        UpdateStats {
+            critic_loss: critic_loss_value,
+            actor_loss: actor_loss_value,
+            entropy_coef_loss: alpha_loss,
+            alpha,
+            entropy: -mean_log_prob,
+        }
+    }
+
+    /// The actor's loss and optimizer step; returns the loss.
+    #[allow(clippy::too_many_arguments)]
+    fn actor_step(
+        &mut self,
+        obs: Tensor<B, 2>,
+        actions_pi: Tensor<B, 2>,
+        log_prob: Tensor<B, 2>,
+        alpha: f32,
+        policy_action: Option<Tensor<B, 2>>,
+        demo_actions: Option<Tensor<B, 2>>,
+        batch: &Batch,
+    ) -> f32 {
+        let n = batch.size;
+        let inner_device = self.device.clone();
         let frozen = self.critic.clone().no_grad();
         let min_q_pi = frozen.min_q(obs.clone(), actions_pi);
         let mut loss_a = actor_loss(log_prob, min_q_pi.clone(), alpha);
@@ -354,21 +411,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let actor = std::mem::replace(&mut self.actor, placeholder);
         self.actor = self.actor_optim.step(self.config.actor_lr, actor, grads);
         self.policy = None;
-
-        // 6. Target critics (SB3 `target_update_interval` = 1).
-        let placeholder = self.critic_placeholder().valid();
-        let target = std::mem::replace(&mut self.target, placeholder);
-        let (target, _missing) =
-            soft_update::<B, TwinCritic<B>>(target, &self.critic, self.config.tau);
-        self.target = target;
-
-        UpdateStats {
-            critic_loss: critic_loss_value,
-            actor_loss: actor_loss_value,
-            entropy_coef_loss: alpha_loss,
-            alpha,
-            entropy: -mean_log_prob,
-        }
+        actor_loss_value
     }
 
     /// A tiny stand-in used while a module is moved through an optimizer step.

@@ -12,7 +12,9 @@ use nalgebra::Vector3;
 use crate::config::TaskConfig;
 use crate::env::Policy;
 use crate::sim::controller::{ACTION_SIZE, ActionMap};
-use crate::sim::task::{force_from_observation, goal_error_from_observation};
+use crate::sim::task::{
+    force_from_observation, goal_error_from_observation, torque_from_observation,
+};
 
 /// Script constants (SI units).
 #[derive(Debug, Clone)]
@@ -46,6 +48,11 @@ pub struct ScriptParams {
     pub kp_f: f64,
     /// Search at all (false = straight descent).
     pub search: bool,
+    /// Moment-guided search: while the moment about the tip exceeds `moment_min` (N·m), step
+    /// this far (m per learning step) along ẑ × τ, which points from the tip towards the
+    /// hole when the peg rests on the rim on the side away from it. 0: spiral only.
+    pub moment_step: f64,
+    pub moment_min: f64,
 }
 
 impl ScriptParams {
@@ -69,6 +76,15 @@ impl ScriptParams {
             // delay) stays stable on the stiffer Panda.
             kp_f: 0.00005,
             search: true,
+            moment_step: 0.0,
+            moment_min: 0.005,
+        }
+    }
+
+    pub fn moment() -> Self {
+        Self {
+            moment_step: 0.0005,
+            ..Self::spiral()
         }
     }
 
@@ -184,6 +200,18 @@ impl Policy for ScriptedPolicy {
                     p.descent
                 };
                 self.action(Vector3::new(e.x, e.y, -rate), None)
+            }
+            Phase::Search { .. }
+                if p.moment_step > 0.0 && {
+                    let t = torque_from_observation(&self.obs_cfg, obs);
+                    t.xy().norm() > p.moment_min
+                } =>
+            {
+                let t = torque_from_observation(&self.obs_cfg, obs);
+                let towards = Vector3::new(-t.y, t.x, 0.0).normalize() * p.moment_step;
+                let side = -p.lateral_compliance * force;
+                let d = Vector3::new(towards.x + side.x, towards.y + side.y, 0.0);
+                self.action(d, Some(force.z))
             }
             Phase::Search { angle } => {
                 // Archimedean spiral r = pitch·θ/2π around the goal, constant path speed.

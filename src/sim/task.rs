@@ -62,6 +62,11 @@ pub fn force_from_observation(cfg: &ObservationConfig, obs: &[f32]) -> Vector3<f
     Vector3::new(f64::from(obs[9]), f64::from(obs[10]), f64::from(obs[11])) * cfg.force
 }
 
+/// The moment about the peg tip from an observation (N·m).
+pub fn torque_from_observation(cfg: &ObservationConfig, obs: &[f32]) -> Vector3<f64> {
+    Vector3::new(f64::from(obs[12]), f64::from(obs[13]), f64::from(obs[14])) * cfg.torque
+}
+
 /// Dense reward (paper eq. 4, as a cost): −(α₁‖x_g − x_m‖ + α₂‖F_g − F_m‖), with x_g the true
 /// goal point (rewards may use the true hole position; observations may not).
 pub fn dense_reward(

@@ -71,6 +71,10 @@ pub struct TrainOptions {
     /// a best model the same way; SAC's evaluation success swings by tens of points between
     /// checkpoints here.
     pub keep_best: bool,
+    /// Gradient steps taken at env steps up to this one update the critics only (actor and
+    /// entropy coefficient frozen). For fine-tuning: the other robot's critic is fitted to the
+    /// new robot before it steers the actor (and filters the demonstrations to clone).
+    pub critic_only_until: u64,
 }
 
 /// Seed of the first validation start (`validate`); far from any training seed's stream.
@@ -116,6 +120,7 @@ impl TrainOptions {
             demo_episodes: 0,
             demo_noise: 0.0,
             keep_best: false,
+            critic_only_until: 0,
         }
     }
 
@@ -431,7 +436,11 @@ pub fn train_with_demonstrator(
                         &mut batch,
                     );
                 }
-                last = Some(agent.update(&batch));
+                last = Some(if step <= opts.critic_only_until {
+                    agent.update_critic(&batch)
+                } else {
+                    agent.update(&batch)
+                });
             }
         }
         if opts.eval_every > 0 && step % opts.eval_every == 0 {
