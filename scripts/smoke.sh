@@ -42,4 +42,12 @@ for args in "train --robot ur5e --steps 10 --out $OUT/ur5e.mpk" "eval --robot ku
   test "$code" -eq 2
   test "$(printf '%s\n' "$msg" | wc -l)" -eq 1
 done
+echo "== smoke: study --train (three tiny runs, their best agents shipped into the folder, then the report)"
+$BIN study --train --seed 3 --checkpoints "$OUT/study" --out "$OUT/results" --episodes 2 \
+  --ur5e-steps 600 --panda-steps 600 --finetune-steps 600 > "$OUT/study.txt"
+for m in ur5e panda panda_from_ur5e; do
+  test -s "$OUT/study/$m.mpk" && test -s "$OUT/study/$m.csv" && test -s "$OUT/study/train/$m.best.mpk"
+done
+grep -q "UR5e model fine-tuned on Panda" "$OUT/results/study.md"
+test -s "$OUT/results/training_curves.png"
 echo "smoke: ok"

@@ -197,9 +197,11 @@ pub struct StudyArgs {
     pub train: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Where checkpoints are read from (and written with --train).
-    #[arg(long, default_value = "checkpoints")]
-    pub checkpoints: PathBuf,
+    /// Where checkpoints are read from [default: checkpoints; with --train:
+    /// runs/study-seed<S>, where the runs go (in train/, resumable) and their best agents
+    /// are shipped; the shipped checkpoints are never overwritten by default].
+    #[arg(long)]
+    pub checkpoints: Option<PathBuf>,
     /// Where the table, JSON and charts go.
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
@@ -383,7 +385,13 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Study(a) => scenarios::run_study(&scenarios::StudyOptions {
             train: a.train,
             seed: a.seed,
-            checkpoints: a.checkpoints,
+            checkpoints: a.checkpoints.clone().unwrap_or_else(|| {
+                if a.train {
+                    project_root().join(format!("runs/study-seed{}", a.seed))
+                } else {
+                    project_root().join("checkpoints")
+                }
+            }),
             out: a.out,
             episodes: a.episodes,
             ur5e_steps: a.ur5e_steps,

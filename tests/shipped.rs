@@ -4,6 +4,7 @@
 //! floating-point differences between machines.
 
 use pegrl::config::{TaskConfig, project_root};
+use pegrl::sim::scripted::ScriptParams;
 use pegrl::study::scenarios::{self, evaluate_model, evaluate_script};
 
 const STARTS: usize = 10;
@@ -12,7 +13,7 @@ fn check(robot: &str, model: &str, min_successes: usize) -> (f64, f64) {
     let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
     let path = project_root().join("checkpoints").join(model);
     let learned = evaluate_model(robot, &path, STARTS, &task).unwrap();
-    let script = evaluate_script(robot, true, STARTS, &task).unwrap();
+    let script = evaluate_script(robot, ScriptParams::spiral(), STARTS, &task).unwrap();
     eprintln!(
         "{model} on {robot}: {}/{STARTS} in {:.1} steps (scripted search {}/{STARTS} in {:.1})",
         learned.successes, learned.mean_steps, script.successes, script.mean_steps

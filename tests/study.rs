@@ -51,14 +51,14 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
         finetune_steps: 0,
     })
     .unwrap();
-    assert_eq!(rows.len(), 7, "five scenarios and two scripted baselines");
+    assert_eq!(rows.len(), 9, "five scenarios and two scripted baselines on two arms");
     assert!(rows.iter().all(|r| r.report.episodes == 1));
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
-    assert_eq!(md.lines().count(), 2 + 7, "{md}");
+    assert_eq!(md.lines().count(), 2 + 9, "{md}");
     assert!(md.contains("UR5e model on Panda, zero-shot") && md.contains("| < 1 |"));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
-    assert_eq!(json.as_array().unwrap().len(), 7);
+    assert_eq!(json.as_array().unwrap().len(), 9);
     for png in ["scenarios.png", "training_curves.png"] {
         assert!(
             std::fs::metadata(out.join(png)).unwrap().len() > 1000,

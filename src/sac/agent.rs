@@ -295,17 +295,23 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let noise_next = self.noise::<B::InnerBackend>(n, &inner_device);
 
         // 1. Reparameterized actions of the current policy (graph kept for the actor loss).
-        let (mean, log_std) = self.actor.forward(obs.clone());
-        let cloning = self.config.bc_weight > 0.0 && batch.demo.iter().any(|&d| d > 0.0);
-        let policy_action = cloning.then(|| mean.clone().tanh());
-        let (actions_pi, log_prob) = sample_squashed(mean, log_std.clamp(lo, hi), noise_pi);
-        let mean_log_prob: f32 = log_prob.clone().inner().mean().into_scalar().elem::<f32>();
+        //    Critic-only steps build no actor graph: one that never reaches `backward` is
+        //    never freed by Burn's autodiff (measured: a fine-tune slowed from 40 to 9 steps/s).
+        let cloning =
+            train_actor && self.config.bc_weight > 0.0 && batch.demo.iter().any(|&d| d > 0.0);
+        let policy = train_actor.then(|| {
+            let (mean, log_std) = self.actor.forward(obs.clone());
+            let policy_action = cloning.then(|| mean.clone().tanh());
+            let (actions_pi, log_prob) = sample_squashed(mean, log_std.clamp(lo, hi), noise_pi);
+            (actions_pi, log_prob, policy_action)
+        });
 
         // 2. Entropy coefficient first, with the detached log-probabilities (SB3 order; the
         //    losses of this step use α before its update).
-        let alpha = self.log_alpha.exp();
-        let alpha_loss = entropy_coef_loss(self.log_alpha, mean_log_prob, target_entropy);
-        if train_actor {
+        let (log_alpha, alpha) = (self.log_alpha, self.log_alpha.exp());
+        let mut mean_log_prob = f32::NAN;
+        if let Some((_, log_prob, _)) = &policy {
+            mean_log_prob = log_prob.clone().inner().mean().into_scalar().elem::<f32>();
             let grad = entropy_coef_grad(mean_log_prob, target_entropy);
             self.alpha_optim.step(
                 &mut self.log_alpha,
@@ -320,6 +326,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let (next_mean, next_log_std) = actor_inner.forward(next_obs.clone());
         let (next_actions, next_log_prob) =
             sample_squashed(next_mean, next_log_std.clamp(lo, hi), noise_next);
+        if policy.is_none() {
+            mean_log_prob = next_log_prob.clone().mean().into_scalar().elem::<f32>();
+        }
+        let alpha_loss = entropy_coef_loss(log_alpha, mean_log_prob, target_entropy);
         let next_q = self.target.min_q(next_obs, next_actions);
         let target_q = soft_target(
             rewards,
@@ -343,8 +353,8 @@ impl<B: AutodiffBackend> SacAgent<B> {
         // 5. Actor step through the updated critics (SB3 evaluates them after the critic
         //    step). `no_grad()` makes the critic weights constants: the gradient reaches the
         //    actions, and no critic weight gradients are built (notes: ~4 ms saved).
-        let actor_loss_value = if train_actor {
-            self.actor_step(
+        let actor_loss_value = match policy {
+            Some((actions_pi, log_prob, policy_action)) => self.actor_step(
                 obs,
                 actions_pi,
                 log_prob,
@@ -352,9 +362,8 @@ impl<B: AutodiffBackend> SacAgent<B> {
                 policy_action,
                 demo_actions,
                 batch,
-            )
-        } else {
-            f32::NAN
+            ),
+            None => f32::NAN,
         };
 
         // 6. Target critics (SB3 `target_update_interval` = 1).

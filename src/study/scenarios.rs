@@ -13,11 +13,13 @@ use crate::error::{Error, Result};
 use crate::sac::{Backend, LoadOptions, SacAgent, SacConfig};
 use crate::sim::PegInHoleEnv;
 use crate::sim::controller::ACTION_SIZE;
-use crate::sim::scripted::ScriptedPolicy;
+use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
 use crate::sim::task::OBSERVATION_SIZE;
 use crate::study::eval::{Deterministic, EvalReport, evaluate};
 use crate::study::plots::{self, ScenarioBar};
-use crate::study::train::{DEMO_EPISODES, DEMO_NOISE, TrainOptions, train_with_demonstrator};
+use crate::study::train::{
+    DEMO_EPISODES, DEMO_NOISE, TrainOptions, best_path, train_with_demonstrator,
+};
 
 /// Checkpoint file names inside the checkpoints folder.
 pub const UR5E_MODEL: &str = "ur5e.mpk";
@@ -116,20 +118,24 @@ pub fn evaluate_model(
     evaluate(&mut env, &mut Deterministic(&mut agent), episodes)
 }
 
-/// The scripted spiral search (or, with `search = false`, the straight descent).
+/// A scripted policy (`ScriptParams::spiral()`, `moment()` or `straight()`).
 pub fn evaluate_script(
     robot: &str,
-    search: bool,
+    params: ScriptParams,
     episodes: usize,
     task: &TaskConfig,
 ) -> Result<EvalReport> {
     let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
-    let mut policy = if search {
-        ScriptedPolicy::spiral(task)
-    } else {
-        ScriptedPolicy::straight(task)
-    };
+    let mut policy = ScriptedPolicy::new(task, params);
     evaluate(&mut env, &mut policy, episodes)
+}
+
+/// The scripted baselines of the study: name and parameters.
+pub fn baselines() -> [(&'static str, ScriptParams); 2] {
+    [
+        ("spiral search", ScriptParams::spiral()),
+        ("moment-guided search", ScriptParams::moment()),
+    ]
 }
 
 /// One evaluated row of the study.
@@ -137,6 +143,8 @@ pub fn evaluate_script(
 pub struct StudyRow {
     pub scenario: Option<Scenario>,
     pub label: String,
+    /// Shorter label for the chart.
+    pub short_label: String,
     pub robot: String,
     pub report: EvalReport,
 }
@@ -190,31 +198,107 @@ pub fn markdown_table(rows: &[StudyRow]) -> String {
     s
 }
 
-fn train_agent(
-    robot: &str,
-    steps: u64,
-    seed: u64,
-    out: &Path,
-    init: Option<&Path>,
-    task: &TaskConfig,
-) -> Result<()> {
+/// How one of the study's three agents is trained (the shipped runs' settings).
+#[derive(Debug, Clone)]
+pub struct TrainRecipe {
+    pub robot: &'static str,
+    /// Checkpoint file name the result is shipped as.
+    pub model: &'static str,
+    /// Fine-tune from this shipped model (trained first).
+    pub init: Option<&'static str>,
+    pub steps: u64,
+    pub eval_every: u64,
+    /// Demonstrator: the scripted search with these parameters.
+    pub demonstrator: ScriptParams,
+    /// Critic-only gradient steps up to this env step (fine-tuning).
+    pub critic_only_until: u64,
+}
+
+/// The three training runs of the study, in order.
+pub fn recipes(opts: &StudyOptions) -> [TrainRecipe; 3] {
+    [
+        TrainRecipe {
+            robot: "ur5e",
+            model: UR5E_MODEL,
+            init: None,
+            steps: opts.ur5e_steps,
+            eval_every: 5_000,
+            // The shipped UR5e run predates the moment-guided search.
+            demonstrator: ScriptParams::spiral(),
+            critic_only_until: 0,
+        },
+        TrainRecipe {
+            robot: "panda",
+            model: PANDA_MODEL,
+            init: None,
+            steps: opts.panda_steps,
+            eval_every: 5_000,
+            demonstrator: ScriptParams::moment(),
+            critic_only_until: 0,
+        },
+        TrainRecipe {
+            robot: "panda",
+            model: FINETUNED_MODEL,
+            init: Some(UR5E_MODEL),
+            steps: opts.finetune_steps,
+            eval_every: 2_500,
+            demonstrator: ScriptParams::moment(),
+            critic_only_until: FINETUNE_CRITIC_ONLY_UNTIL,
+        },
+    ]
+}
+
+/// Fine-tuning updates only the critics up to this env step (about 5k demonstration steps,
+/// then 5k steps of the other arm's policy acting on the new one).
+pub const FINETUNE_CRITIC_ONLY_UNTIL: u64 = 10_000;
+
+/// Train one recipe into `dir/train/`, resuming a stopped run, then ship its best agent
+/// (by validation) and its log as `dir/<model>` and `dir/<model .csv>`, as the shipped
+/// checkpoints were.
+fn train_recipe(recipe: &TrainRecipe, seed: u64, dir: &Path, task: &TaskConfig) -> Result<()> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    };
+    let runs = dir.join("train");
+    std::fs::create_dir_all(&runs).map_err(io(&runs))?;
+    let out = runs.join(recipe.model);
     let sac = SacConfig::load(&project_root().join("configs/sac.toml"))?;
-    let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
-    let mut opts = TrainOptions::new(steps, seed);
-    opts.out = Some(out.to_path_buf());
-    opts.init = init.map(Path::to_path_buf);
-    opts.eval_every = 10_000;
+    let mut env = PegInHoleEnv::by_name(recipe.robot, task.clone())?;
+    let mut opts = TrainOptions::new(recipe.steps, seed);
+    opts.out = Some(out.clone());
+    opts.resume = out.exists();
+    opts.init = match (opts.resume, recipe.init) {
+        (false, Some(init)) => Some(dir.join(init)),
+        _ => None,
+    };
+    opts.eval_every = recipe.eval_every;
     opts.eval_episodes = 20;
     opts.checkpoint_every = 5_000;
-    opts.env_name = robot.to_string();
+    opts.env_name = recipe.robot.to_string();
     opts.task_config = toml::to_string(task).unwrap_or_default();
-    opts.resume = out.exists() && init.is_none();
     opts.keep_best = true;
     opts.demo_episodes = DEMO_EPISODES;
     opts.demo_noise = DEMO_NOISE;
-    let mut script = ScriptedPolicy::spiral(task);
-    eprintln!("training {robot} for {steps} steps → {}", out.display());
+    opts.critic_only_until = recipe.critic_only_until;
+    let mut script = ScriptedPolicy::new(task, recipe.demonstrator.clone());
+    eprintln!(
+        "training {} for {} steps → {}",
+        recipe.robot,
+        recipe.steps,
+        out.display()
+    );
     train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))?;
+    let best = best_path(&out);
+    let shipped = dir.join(recipe.model);
+    for (from, to) in [
+        (best.clone(), shipped.clone()),
+        (out.with_extension("csv"), shipped.with_extension("csv")),
+    ] {
+        let tmp = to.with_extension("tmp");
+        std::fs::copy(&from, &tmp).map_err(io(&from))?;
+        std::fs::rename(&tmp, &to).map_err(io(&to))?;
+    }
     Ok(())
 }
 
@@ -223,34 +307,9 @@ pub fn run_study(opts: &StudyOptions) -> Result<Vec<StudyRow>> {
     let task = TaskConfig::load(&TaskConfig::default_path())?;
     let ck = |name: &str| opts.checkpoints.join(name);
     if opts.train {
-        std::fs::create_dir_all(&opts.checkpoints).map_err(|source| Error::Io {
-            path: opts.checkpoints.clone(),
-            source,
-        })?;
-        train_agent(
-            "ur5e",
-            opts.ur5e_steps,
-            opts.seed,
-            &ck(UR5E_MODEL),
-            None,
-            &task,
-        )?;
-        train_agent(
-            "panda",
-            opts.panda_steps,
-            opts.seed,
-            &ck(PANDA_MODEL),
-            None,
-            &task,
-        )?;
-        train_agent(
-            "panda",
-            opts.finetune_steps,
-            opts.seed,
-            &ck(FINETUNED_MODEL),
-            Some(&ck(UR5E_MODEL)),
-            &task,
-        )?;
+        for recipe in recipes(opts) {
+            train_recipe(&recipe, opts.seed, &opts.checkpoints, &task)?;
+        }
     }
     let mut rows = Vec::new();
     for sc in scenarios() {
@@ -258,24 +317,28 @@ pub fn run_study(opts: &StudyOptions) -> Result<Vec<StudyRow>> {
         let report = evaluate_model(sc.robot, &ck(sc.model), opts.episodes, &task)?;
         rows.push(StudyRow {
             label: sc.name.to_string(),
+            short_label: format!("{}: {}", sc.id, short_label(sc.id)),
             robot: sc.robot.to_string(),
             scenario: Some(sc),
             report,
         });
     }
-    for robot in ["ur5e", "panda"] {
-        eprintln!("scripted spiral search on {robot}");
-        let report = evaluate_script(robot, true, opts.episodes, &task)?;
-        let label = format!(
-            "scripted search on {}",
-            if robot == "ur5e" { "UR5e" } else { "Panda" }
-        );
-        rows.push(StudyRow {
-            scenario: None,
-            label,
-            robot: robot.to_string(),
-            report,
-        });
+    for (name, params) in baselines() {
+        for robot in ["ur5e", "panda"] {
+            eprintln!("scripted {name} on {robot}");
+            let report = evaluate_script(robot, params.clone(), opts.episodes, &task)?;
+            let label = format!(
+                "scripted {name} on {}",
+                if robot == "ur5e" { "UR5e" } else { "Panda" }
+            );
+            rows.push(StudyRow {
+                scenario: None,
+                label,
+                short_label: format!("{} {robot}", name.split(' ').next().unwrap_or(name)),
+                robot: robot.to_string(),
+                report,
+            });
+        }
     }
     write_report(&opts.out, &opts.checkpoints, &rows)?;
     let mut arms = Vec::new();
@@ -321,10 +384,7 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
     let bars: Vec<ScenarioBar> = rows
         .iter()
         .map(|r| ScenarioBar {
-            label: match &r.scenario {
-                Some(sc) => format!("{}: {}", sc.id, short_label(sc.id)),
-                None => format!("script {}", r.robot),
-            },
+            label: r.short_label.clone(),
             success_pct: r.report.success_rate_pct,
             mean_steps: r.report.mean_steps,
             paper_success_pct: r.scenario.as_ref().and_then(|s| s.paper_success_pct),
