@@ -208,12 +208,12 @@ pub struct StudyArgs {
     /// Fixed starts per scenario.
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
-    /// With --train: steps for UR5e, Panda and the fine-tuning.
-    #[arg(long, default_value_t = 150_000)]
+    /// With --train: steps for UR5e, Panda and the fine-tuning (the shipped runs' lengths).
+    #[arg(long, default_value_t = 110_000)]
     pub ur5e_steps: u64,
     #[arg(long, default_value_t = 150_000)]
     pub panda_steps: u64,
-    #[arg(long, default_value_t = 50_000)]
+    #[arg(long, default_value_t = 90_000)]
     pub finetune_steps: u64,
 }
 
