@@ -34,6 +34,8 @@ pub struct ScenarioBar {
     pub mean_steps: f64,
     pub paper_success_pct: Option<f64>,
     pub paper_mean_steps: Option<f64>,
+    /// A scripted baseline (drawn in its own colour).
+    pub scripted: bool,
 }
 
 const OURS: RGBColor = RGBColor(31, 119, 180);
@@ -88,7 +90,7 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
             } else {
                 (b.mean_steps, b.paper_mean_steps)
             };
-            let colour = if b.label.contains("script") {
+            let colour = if b.scripted {
                 SCRIPT
             } else {
                 OURS
@@ -375,6 +377,7 @@ mod bar_tests {
                 mean_steps: 80.0,
                 paper_success_pct: Some(100.0),
                 paper_mean_steps: Some(126.0),
+                scripted: false,
             },
             ScenarioBar {
                 label: "4: Panda→UR5e 0-shot".into(),
@@ -382,13 +385,15 @@ mod bar_tests {
                 mean_steps: 190.0,
                 paper_success_pct: Some(1.0),
                 paper_mean_steps: None,
+                scripted: false,
             },
             ScenarioBar {
-                label: "script ur5e".into(),
+                label: "spiral ur5e".into(),
                 success_pct: 100.0,
                 mean_steps: 103.0,
                 paper_success_pct: None,
                 paper_mean_steps: None,
+                scripted: true,
             },
         ];
         scenario_bars(&png, &bars).unwrap();

@@ -389,6 +389,7 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
             mean_steps: r.report.mean_steps,
             paper_success_pct: r.scenario.as_ref().and_then(|s| s.paper_success_pct),
             paper_mean_steps: r.scenario.as_ref().and_then(|s| s.paper_mean_steps),
+            scripted: r.scenario.is_none(),
         })
         .collect();
     plots::scenario_bars(&out.join("scenarios.png"), &bars)?;
