@@ -1,7 +1,8 @@
 //! The shipped checkpoints are real policies: on the first ten fixed evaluation starts of its
 //! arm (deterministic policy, the same starts as `pegrl eval`) each inserts the peg at least as
 //! often as the README's 100-start figure implies, allowing one start of slack for
-//! floating-point differences between machines.
+//! floating-point differences between machines. Each also beats the scripted spiral search
+//! on mean steps over the same starts.
 
 use pegrl::config::{TaskConfig, project_root};
 use pegrl::sim::scripted::ScriptParams;
@@ -31,4 +32,31 @@ fn check(robot: &str, model: &str, min_successes: usize) -> (f64, f64) {
 fn shipped_ur5e_policy_inserts_faster_than_the_scripted_search() {
     let (learned, script) = check("ur5e", scenarios::UR5E_MODEL, STARTS - 1);
     assert!(learned < script, "{learned} vs scripted {script} steps");
+}
+
+#[test]
+fn shipped_panda_policy_inserts_faster_than_the_scripted_search() {
+    let (learned, script) = check("panda", scenarios::PANDA_MODEL, STARTS - 1);
+    assert!(learned < script, "{learned} vs scripted {script} steps");
+}
+
+#[test]
+fn shipped_fine_tuned_policy_inserts_on_the_panda_faster_than_the_scripted_search() {
+    let (learned, script) = check("panda", scenarios::FINETUNED_MODEL, STARTS - 1);
+    assert!(learned < script, "{learned} vs scripted {script} steps");
+}
+
+/// The asymmetry of the zero-shot scenarios (README, *Transfer study*): the Panda's policy
+/// still inserts on the slower UR5e, the UR5e's collides on the faster, stiffer Panda.
+#[test]
+fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {
+    check("ur5e", scenarios::PANDA_MODEL, STARTS - 1);
+    let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+    let path = project_root().join("checkpoints").join(scenarios::UR5E_MODEL);
+    let on_panda = evaluate_model("panda", &path, STARTS, &task).unwrap();
+    assert!(
+        on_panda.successes <= STARTS / 2 && on_panda.collisions >= STARTS / 2,
+        "UR5e model on the Panda: {:?}",
+        on_panda.outcomes
+    );
 }
