@@ -52,7 +52,9 @@ fn shipped_fine_tuned_policy_inserts_on_the_panda_faster_than_the_scripted_searc
 fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {
     check("ur5e", scenarios::PANDA_MODEL, STARTS - 1);
     let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
-    let path = project_root().join("checkpoints").join(scenarios::UR5E_MODEL);
+    let path = project_root()
+        .join("checkpoints")
+        .join(scenarios::UR5E_MODEL);
     let on_panda = evaluate_model("panda", &path, STARTS, &task).unwrap();
     assert!(
         on_panda.successes <= STARTS / 2 && on_panda.collisions >= STARTS / 2,

@@ -51,7 +51,11 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
         finetune_steps: 0,
     })
     .unwrap();
-    assert_eq!(rows.len(), 9, "five scenarios and two scripted baselines on two arms");
+    assert_eq!(
+        rows.len(),
+        9,
+        "five scenarios and two scripted baselines on two arms"
+    );
     assert!(rows.iter().all(|r| r.report.episodes == 1));
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert_eq!(md.lines().count(), 2 + 9, "{md}");

@@ -90,11 +90,7 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
             } else {
                 (b.mean_steps, b.paper_mean_steps)
             };
-            let colour = if b.scripted {
-                SCRIPT
-            } else {
-                OURS
-            };
+            let colour = if b.scripted { SCRIPT } else { OURS };
             chart
                 .draw_series(std::iter::once(Rectangle::new(
                     [(x + 0.12, 0.0), (x + 0.5, ours)],
