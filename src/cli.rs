@@ -308,10 +308,13 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     }
     opts.demo_episodes = args.demos;
     opts.demo_noise = args.demo_noise;
-    let mut script = match args.demonstrator {
-        Demonstrator::Spiral => ScriptedPolicy::spiral(&task),
-        Demonstrator::Moment => ScriptedPolicy::new(&task, ScriptParams::moment()),
-    };
+    let mut script = ScriptedPolicy::new(
+        &task,
+        match args.demonstrator {
+            Demonstrator::Spiral => ScriptParams::spiral(),
+            Demonstrator::Moment => ScriptParams::moment(),
+        },
+    );
     let summary = train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))?;
     let e = &summary.final_eval;
     println!(

@@ -175,6 +175,7 @@ impl Policy for ScriptedPolicy {
         let e = goal_error_from_observation(&self.obs_cfg, obs);
         let height = -self.goal_depth - e.z; // tip above the top face
         let force = force_from_observation(&self.obs_cfg, obs);
+        let torque = torque_from_observation(&self.obs_cfg, obs);
         if height < -p.drop {
             self.phase = Phase::Insert;
         }
@@ -201,14 +202,8 @@ impl Policy for ScriptedPolicy {
                 };
                 self.action(Vector3::new(e.x, e.y, -rate), None)
             }
-            Phase::Search { .. }
-                if p.moment_step > 0.0 && {
-                    let t = torque_from_observation(&self.obs_cfg, obs);
-                    t.xy().norm() > p.moment_min
-                } =>
-            {
-                let t = torque_from_observation(&self.obs_cfg, obs);
-                let towards = Vector3::new(-t.y, t.x, 0.0).normalize() * p.moment_step;
+            Phase::Search { .. } if p.moment_step > 0.0 && torque.xy().norm() > p.moment_min => {
+                let towards = Vector3::new(-torque.y, torque.x, 0.0).normalize() * p.moment_step;
                 let side = -p.lateral_compliance * force;
                 let d = Vector3::new(towards.x + side.x, towards.y + side.y, 0.0);
                 self.action(d, Some(force.z))
