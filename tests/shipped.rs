@@ -28,22 +28,25 @@ fn check(robot: &str, model: &str, min_successes: usize) -> (f64, f64) {
     (learned.mean_steps, script.mean_steps)
 }
 
+/// ≥ 9 of the first ten starts, in fewer mean steps than the spiral search on them.
+fn inserts_faster_than_the_script(robot: &str, model: &str) {
+    let (learned, script) = check(robot, model, STARTS - 1);
+    assert!(learned < script, "{learned} vs scripted {script} steps");
+}
+
 #[test]
 fn shipped_ur5e_policy_inserts_faster_than_the_scripted_search() {
-    let (learned, script) = check("ur5e", scenarios::UR5E_MODEL, STARTS - 1);
-    assert!(learned < script, "{learned} vs scripted {script} steps");
+    inserts_faster_than_the_script("ur5e", scenarios::UR5E_MODEL);
 }
 
 #[test]
 fn shipped_panda_policy_inserts_faster_than_the_scripted_search() {
-    let (learned, script) = check("panda", scenarios::PANDA_MODEL, STARTS - 1);
-    assert!(learned < script, "{learned} vs scripted {script} steps");
+    inserts_faster_than_the_script("panda", scenarios::PANDA_MODEL);
 }
 
 #[test]
 fn shipped_fine_tuned_policy_inserts_on_the_panda_faster_than_the_scripted_search() {
-    let (learned, script) = check("panda", scenarios::FINETUNED_MODEL, STARTS - 1);
-    assert!(learned < script, "{learned} vs scripted {script} steps");
+    inserts_faster_than_the_script("panda", scenarios::FINETUNED_MODEL);
 }
 
 /// The asymmetry of the zero-shot scenarios (README, *Transfer study*): the Panda's policy
