@@ -16,7 +16,7 @@ use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::study::eval::EvalReport;
 use pegrl::study::eval::evaluate;
 use pegrl::study::train::{DEMO_EPISODES, DEMO_NOISE, TrainOptions, train_with_demonstrator};
-use pegrl::study::{bench, scenarios, trace};
+use pegrl::study::{bench, robustness, scenarios, trace};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -37,6 +37,9 @@ pub enum Command {
     Eval(EvalArgs),
     /// The paper's five transfer scenarios on the shipped checkpoints: table, JSON, charts.
     Study(StudyArgs),
+    /// Every shipped agent and both scripted searches on variants of the cell
+    /// (configs/robustness.toml): success with 95 % intervals, steps, failures, peak force.
+    Robustness(RobustnessArgs),
     /// Performance figures: SAC gradient step, environment overhead, training steps/s.
     Bench(BenchArgs),
     /// Record one episode step by step as CSV (tip, goal, force, moment, action, reward).
@@ -218,6 +221,28 @@ pub struct StudyArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct RobustnessArgs {
+    /// The variants [default: configs/robustness.toml].
+    #[arg(long)]
+    pub variants: Option<PathBuf>,
+    /// Only the variants with these names (comma-separated) [default: all].
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// Folder of the agents (ur5e.mpk, panda.mpk, panda_from_ur5e.mpk).
+    #[arg(long, default_value = "checkpoints")]
+    pub checkpoints: PathBuf,
+    /// Nominal task the variants change [default: configs/task.toml].
+    #[arg(long)]
+    pub task: Option<PathBuf>,
+    /// Where robustness.{md,json,png} go.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Worker threads (one evaluation each; 2 = both cores).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+}
+
+#[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Gradient steps timed.
     #[arg(long, default_value_t = 200)]
@@ -381,6 +406,48 @@ fn run_trace(args: &TraceArgs) -> Result<()> {
     Ok(())
 }
 
+fn run_robustness(a: &RobustnessArgs) -> Result<()> {
+    let task = task_config(&a.task)?;
+    let path = a
+        .variants
+        .clone()
+        .unwrap_or_else(|| project_root().join("configs/robustness.toml"));
+    let mut variants = robustness::load_variants(&path, &task)?;
+    if !a.only.is_empty() {
+        if let Some(name) = a
+            .only
+            .iter()
+            .find(|n| !variants.iter().any(|v| &v.name == *n))
+        {
+            bail!("no variant named '{name}' in {}", path.display());
+        }
+        variants.retain(|v| a.only.contains(&v.name));
+    }
+    if a.threads == 0 || a.threads > 64 {
+        bail!("--threads {} must be in 1..=64", a.threads);
+    }
+    let contenders = robustness::contenders(&a.checkpoints);
+    for c in contenders.iter().filter_map(|c| c.model.as_ref()) {
+        scenarios::load_agent(c)?;
+    }
+    let started = std::time::Instant::now();
+    let cells = robustness::run(
+        &contenders,
+        &variants,
+        &task,
+        &pegrl::config::default_eval_starts_path(),
+        a.threads,
+    )?;
+    robustness::write_report(&a.out, &variants, &contenders, &cells)?;
+    println!("{}", robustness::markdown(&cells));
+    println!(
+        "wrote {}/robustness.{{md,json,png}} in {:.0} s",
+        a.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Train(a) => run_train(&a),
@@ -403,6 +470,7 @@ pub fn run(cli: Cli) -> Result<()> {
         })
         .map(|_| ())
         .map_err(Into::into),
+        Command::Robustness(a) => run_robustness(&a),
         Command::Bench(a) => bench::run_bench(a.gradient_steps, a.env_steps, a.train_steps)
             .map(|_| ())
             .map_err(Into::into),

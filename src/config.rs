@@ -190,6 +190,17 @@ pub struct PhysicsConfig {
     pub solref: [f64; 2],
     /// Contact solimp (dmin, dmax, width m).
     pub solimp: [f64; 3],
+    /// Scale of every joint servo's stiffness kp (1 = the arm's own MJCF). With
+    /// `servo_damping` it sets how fast the arm follows a command and how stiff it is in contact.
+    #[serde(default = "one")]
+    pub servo_stiffness: f64,
+    /// Scale of every joint servo's damping kv (1 = the arm's own MJCF).
+    #[serde(default = "one")]
+    pub servo_damping: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl PhysicsConfig {
@@ -248,6 +259,13 @@ pub struct RewardConfig {
     pub vertical_shaping: f64,
     /// γ of the shaping term; must equal the learner's discount.
     pub shaping_gamma: f64,
+    /// Contact force a step may reach without cost (N); above it every newton of the step's
+    /// peak costs `alpha_force_excess`. Gentle contact: the limit is what a careful search needs.
+    #[serde(default)]
+    pub force_soft_limit: f64,
+    /// Cost per newton of peak force above `force_soft_limit`, per step (1/N); 0 = off.
+    #[serde(default)]
+    pub alpha_force_excess: f64,
 }
 
 /// Episode starts.
@@ -278,6 +296,28 @@ pub struct ObservationConfig {
     pub torque: f64,
 }
 
+/// Domain randomization: the cell each training episode is drawn from (`[randomize]`).
+/// Evaluation never draws from it; it always runs on the nominal cell (or on a variant that
+/// `pegrl robustness` names).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RandomizeConfig {
+    /// Sliding friction of peg and hole, uniform in [lo, hi].
+    pub friction: [f64; 2],
+    /// Hole moved from `hole.position` by an offset uniform in ±this per axis (m; x, y, z).
+    pub hole_offset: [f64; 3],
+    /// Diametral clearance, uniform in [lo, hi] (m).
+    pub clearance: [f64; 2],
+    /// Radius of the hole-position-error disk, uniform in [lo, hi] (m).
+    pub goal_error_radius: [f64; 2],
+    /// Servo stiffness scale kp (`physics.servo_stiffness`), log-uniform in [lo, hi].
+    pub servo_stiffness: [f64; 2],
+    /// Servo time-constant scale kv/kp, log-uniform in [lo, hi]; the damping scale
+    /// (`physics.servo_damping`) is stiffness × this. The Panda follows a command about twice
+    /// as fast as the UR5e (kv/kp 0.1 s against 0.2 s) and is 2.25× stiffer in contact.
+    pub servo_time_constant: [f64; 2],
+}
+
 /// The whole task (`configs/task.toml`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -289,6 +329,9 @@ pub struct TaskConfig {
     pub reward: RewardConfig,
     pub start: StartConfig,
     pub observation: ObservationConfig,
+    /// Absent: every training episode runs on the nominal cell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub randomize: Option<RandomizeConfig>,
 }
 
 impl TaskConfig {
@@ -413,12 +456,84 @@ impl TaskConfig {
         pos(self.observation.velocity, "observation.velocity")?;
         pos(self.observation.force, "observation.force")?;
         pos(self.observation.torque, "observation.torque")?;
+        check(
+            self.reward.force_soft_limit >= 0.0 && self.reward.force_soft_limit.is_finite(),
+            path,
+            || {
+                format!(
+                    "reward.force_soft_limit = {} must be ≥ 0",
+                    self.reward.force_soft_limit
+                )
+            },
+        )?;
+        check(
+            self.reward.alpha_force_excess >= 0.0 && self.reward.alpha_force_excess.is_finite(),
+            path,
+            || {
+                format!(
+                    "reward.alpha_force_excess = {} must be ≥ 0",
+                    self.reward.alpha_force_excess
+                )
+            },
+        )?;
+        pos(self.physics.servo_stiffness, "physics.servo_stiffness")?;
+        pos(self.physics.servo_damping, "physics.servo_damping")?;
+        if let Some(r) = &self.randomize {
+            r.validate(path, self.peg.diameter)?;
+        }
         Ok(())
     }
 
     /// Radius of the hole (m).
     pub fn hole_radius(&self) -> f64 {
         0.5 * (self.peg.diameter + self.hole.clearance)
+    }
+}
+
+impl RandomizeConfig {
+    fn validate(&self, path: &Path, peg_diameter: f64) -> Result<()> {
+        let range = |r: [f64; 2], lo_min: f64, name: &str| {
+            check(
+                r.iter().all(|v| v.is_finite()) && r[0] >= lo_min && r[1] >= r[0],
+                path,
+                || {
+                    format!(
+                        "randomize.{name} = {r:?} must be a finite range [lo, hi] with lo ≥ {lo_min}"
+                    )
+                },
+            )
+        };
+        range(self.friction, 0.0, "friction")?;
+        range(self.goal_error_radius, 0.0, "goal_error_radius")?;
+        range(self.clearance, 0.0, "clearance")?;
+        check(
+            self.clearance[0] > 0.0 && self.clearance[1] < peg_diameter,
+            path,
+            || {
+                format!(
+                    "randomize.clearance = {:?} must lie in (0, peg.diameter)",
+                    self.clearance
+                )
+            },
+        )?;
+        for (name, r) in [
+            ("servo_stiffness", self.servo_stiffness),
+            ("servo_time_constant", self.servo_time_constant),
+        ] {
+            range(r, f64::MIN_POSITIVE, name)?;
+        }
+        check(
+            self.hole_offset
+                .iter()
+                .all(|v| v.is_finite() && *v >= 0.0 && *v <= 0.2),
+            path,
+            || {
+                format!(
+                    "randomize.hole_offset = {:?} must be in [0, 0.2] m per axis",
+                    self.hole_offset
+                )
+            },
+        )
     }
 }
 

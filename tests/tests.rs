@@ -6,4 +6,5 @@ mod sac_train;
 mod shipped;
 mod sim_env;
 mod sim_models;
+mod sim_randomize;
 mod study;

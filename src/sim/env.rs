@@ -32,8 +32,49 @@ pub struct EpisodeStats {
     pub peak_force: f64,
 }
 
+/// What depends on the cell being simulated: the physics, where the hole is, the held peg
+/// orientation, and the tip at home.
+struct Cell {
+    physics: Physics,
+    hole_world: Vector3<f64>,
+    desired_rotation: Matrix3<f64>,
+    home_tip: Vector3<f64>,
+}
+
+impl Cell {
+    fn build(profile: &RobotProfile, task: &TaskConfig) -> Result<Self> {
+        let mut physics = Physics::new(profile, task)?;
+        let hole_world = Vector3::from(hole_in_world(profile, task));
+        physics.reset_to(&profile.home);
+        let home_tip = physics.tip_position();
+        let home_rotation = physics.peg_rotation();
+        if home_rotation[(2, 2)] > -0.99 {
+            return Err(Error::Model {
+                path: profile.model.clone(),
+                message: "at home the flange z axis must point down (the peg hangs vertically)"
+                    .into(),
+            });
+        }
+        // Keep the home orientation, turned about the base axis toward the hole.
+        let base = Vector3::from(profile.mount_pos);
+        let phi = |p: &Vector3<f64>| (p.y - base.y).atan2(p.x - base.x);
+        let yaw = phi(&hole_world) - phi(&home_tip);
+        let desired_rotation =
+            Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner() * home_rotation;
+        Ok(Self {
+            physics,
+            hole_world,
+            desired_rotation,
+            home_tip,
+        })
+    }
+}
+
 pub struct PegInHoleEnv {
+    /// The cell simulated now: `nominal`, or a training cell drawn from its `[randomize]`.
     task: TaskConfig,
+    nominal: TaskConfig,
+    on_nominal: bool,
     profile: RobotProfile,
     physics: Physics,
     hole_world: Vector3<f64>,
@@ -60,24 +101,7 @@ impl PegInHoleEnv {
         task: TaskConfig,
         eval_starts: Vec<EpisodeStart>,
     ) -> Result<Self> {
-        let mut physics = Physics::new(&profile, &task)?;
-        let hole_world = Vector3::from(hole_in_world(&profile, &task));
-        physics.reset_to(&profile.home);
-        let home_tip = physics.tip_position();
-        let home_rotation = physics.peg_rotation();
-        if home_rotation[(2, 2)] > -0.99 {
-            return Err(Error::Model {
-                path: profile.model.clone(),
-                message: "at home the flange z axis must point down (the peg hangs vertically)"
-                    .into(),
-            });
-        }
-        // Keep the home orientation, turned about the base axis toward the hole.
-        let base = Vector3::from(profile.mount_pos);
-        let phi = |p: &Vector3<f64>| (p.y - base.y).atan2(p.x - base.x);
-        let yaw = phi(&hole_world) - phi(&home_tip);
-        let desired_rotation =
-            Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner() * home_rotation;
+        let cell = Cell::build(&profile, &task)?;
         let action_map = ActionMap::new(&task.controller);
         let controller = HybridController::new(&task.controller);
         let mut env = Self {
@@ -87,10 +111,12 @@ impl PegInHoleEnv {
                 kp_x: Vector3::zeros(),
                 kp_f: Vector3::zeros(),
             },
+            nominal: task.clone(),
+            on_nominal: true,
             task,
-            physics,
-            hole_world,
-            desired_rotation,
+            physics: cell.physics,
+            hole_world: cell.hole_world,
+            desired_rotation: cell.desired_rotation,
             ready_q: profile.home.clone(),
             profile,
             action_map,
@@ -104,8 +130,21 @@ impl PegInHoleEnv {
             stats: EpisodeStats::default(),
             done: true,
         };
-        env.ready_q = env.move_home_to_ready(home_tip)?;
+        env.ready_q = env.move_home_to_ready(cell.home_tip)?;
         Ok(env)
+    }
+
+    /// Replace the simulated cell (friction, hole, clearance, servos: anything in `task`) and
+    /// move the arm to its ready posture above the new hole.
+    fn load_cell(&mut self, task: TaskConfig) -> Result<()> {
+        let cell = Cell::build(&self.profile, &task)?;
+        self.physics = cell.physics;
+        self.hole_world = cell.hole_world;
+        self.desired_rotation = cell.desired_rotation;
+        self.task = task;
+        self.ready_q = self.profile.home.clone();
+        self.ready_q = self.move_home_to_ready(cell.home_tip)?;
+        Ok(())
     }
 
     /// Load a robot by name with the task at `task_path` and the default evaluation starts.
@@ -365,6 +404,11 @@ impl Environment for PegInHoleEnv {
     }
 
     fn reset(&mut self, rng: &mut StdRng) -> Result<Vec<f32>> {
+        if let Some(ranges) = &self.nominal.randomize {
+            let cell = task::sample_cell(&self.nominal, ranges, rng);
+            self.load_cell(cell)?;
+            self.on_nominal = false;
+        }
         let start = task::sample_start(&self.task.start, rng);
         self.reset_to_start(&start)
     }
@@ -380,6 +424,10 @@ impl Environment for PegInHoleEnv {
                 self.eval_starts.len()
             ))
         })?;
+        if !self.on_nominal {
+            self.load_cell(self.nominal.clone())?;
+            self.on_nominal = true;
+        }
         self.reset_to_start(&start)
     }
 
@@ -442,6 +490,7 @@ impl Environment for PegInHoleEnv {
             Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
         );
         reward += task::shaping_reward(cfg, &tip_before, &tip, terminal);
+        reward += task::force_excess_reward(cfg, peak);
         reward += match outcome {
             Some(Outcome::Success) => cfg.success_bonus,
             Some(Outcome::Collision) | Some(Outcome::Unstable) => cfg.collision_penalty,

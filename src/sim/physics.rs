@@ -61,6 +61,40 @@ fn id(
     })
 }
 
+/// Actuator ids of the profile, in profile order.
+fn actuator_ids(
+    model: &MjModel,
+    profile: &RobotProfile,
+    path: &std::path::Path,
+) -> Result<Vec<usize>> {
+    profile
+        .actuators
+        .iter()
+        .map(|a| id(model, MjtObjBase::mjOBJ_ACTUATOR, a, "actuator", path))
+        .collect()
+}
+
+/// Scale each arm servo's stiffness (gain and position bias, kp) and damping (velocity bias, kv):
+/// the arm's response to a command, for randomized training and the robustness variants.
+fn scale_servos(model: &mut MjModel, actuators: &[usize], physics: &crate::config::PhysicsConfig) {
+    let (kp, kv) = (physics.servo_stiffness, physics.servo_damping);
+    if kp == 1.0 && kv == 1.0 {
+        return;
+    }
+    const NGAIN: usize = mujoco_rs::mujoco_c::mjNGAIN as usize;
+    const NBIAS: usize = mujoco_rs::mujoco_c::mjNBIAS as usize;
+    // SAFETY: the model is owned here and not yet shared with any data; the ids are valid
+    // actuator ids and the arrays hold nactuator × mjNGAIN / mjNBIAS values.
+    unsafe {
+        let m = model.ffi_mut();
+        for &a in actuators {
+            *m.actuator_gainprm.add(a * NGAIN) *= kp;
+            *m.actuator_biasprm.add(a * NBIAS + 1) *= kp;
+            *m.actuator_biasprm.add(a * NBIAS + 2) *= kv;
+        }
+    }
+}
+
 impl Physics {
     /// Load the arm of `profile` into the scene of `task`.
     pub fn new(profile: &RobotProfile, task: &TaskConfig) -> Result<Self> {
@@ -75,7 +109,9 @@ impl Physics {
             path: path.clone(),
             message: e.to_string().lines().next().unwrap_or("").to_string(),
         })?;
-        let model = Box::new(model);
+        let mut model = Box::new(model);
+        let actuator_ids = actuator_ids(&model, profile, path)?;
+        scale_servos(&mut model, &actuator_ids, &task.physics);
 
         let mut qpos_adr = Vec::new();
         let mut dof_adr = Vec::new();
@@ -86,11 +122,6 @@ impl Physics {
             dof_adr.push(model.jnt_dofadr()[j] as usize);
             joint_range.push(model.jnt_range()[j]);
         }
-        let actuator_ids = profile
-            .actuators
-            .iter()
-            .map(|a| id(&model, MjtObjBase::mjOBJ_ACTUATOR, a, "actuator", path))
-            .collect::<Result<Vec<_>>>()?;
         let tip_site = id(
             &model,
             MjtObjBase::mjOBJ_SITE,

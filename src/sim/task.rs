@@ -6,7 +6,9 @@
 use nalgebra::Vector3;
 use rand::Rng;
 
-use crate::config::{EpisodeStart, ObservationConfig, RewardConfig, StartConfig, TaskConfig};
+use crate::config::{
+    EpisodeStart, ObservationConfig, RandomizeConfig, RewardConfig, StartConfig, TaskConfig,
+};
 
 /// Observation layout: coarse goal error (3), fine goal error (3), velocity (3), force (3),
 /// torque (3), previous action (9).
@@ -78,6 +80,11 @@ pub fn dense_reward(
     -(cfg.alpha_position * (goal - position).norm() + cfg.alpha_force * force_error.norm())
 }
 
+/// Cost of a step's peak contact force above the soft limit: −α·max(0, F_peak − F_soft).
+pub fn force_excess_reward(cfg: &RewardConfig, peak_force: f64) -> f64 {
+    -cfg.alpha_force_excess * (peak_force - cfg.force_soft_limit).max(0.0)
+}
+
 /// Shaping potential Φ = −β_xy‖x_m,xy‖ − β_z|z_m + d| of the error to the true goal point
 /// (lateral to the hole axis, vertical to the success depth d).
 pub fn shaping_potential(cfg: &RewardConfig, position: &Vector3<f64>) -> f64 {
@@ -130,6 +137,37 @@ pub fn sample_start<R: Rng>(cfg: &StartConfig, rng: &mut R) -> EpisodeStart {
     }
 }
 
+/// A training cell drawn from `ranges` around `nominal`: friction, hole position, clearance,
+/// hole-position-error radius and the arm's servo response. Everything else stays nominal.
+pub fn sample_cell<R: Rng>(
+    nominal: &TaskConfig,
+    ranges: &RandomizeConfig,
+    rng: &mut R,
+) -> TaskConfig {
+    let mut cell = nominal.clone();
+    let uniform = |rng: &mut R, r: [f64; 2]| {
+        if r[1] > r[0] {
+            rng.gen_range(r[0]..=r[1])
+        } else {
+            r[0]
+        }
+    };
+    // Scales are drawn log-uniformly so that ×0.5 and ×2 are as likely as each other.
+    let log_uniform = |rng: &mut R, r: [f64; 2]| uniform(rng, [r[0].ln(), r[1].ln()]).exp();
+    cell.physics.friction = uniform(rng, ranges.friction);
+    for (p, &d) in cell.hole.position.iter_mut().zip(&ranges.hole_offset) {
+        *p += uniform(rng, [-d, d]);
+    }
+    cell.hole.clearance = uniform(rng, ranges.clearance);
+    cell.start.goal_error_radius = uniform(rng, ranges.goal_error_radius);
+    cell.physics.servo_stiffness =
+        nominal.physics.servo_stiffness * log_uniform(rng, ranges.servo_stiffness);
+    let time_constant = log_uniform(rng, ranges.servo_time_constant);
+    cell.physics.servo_damping = cell.physics.servo_stiffness * time_constant;
+    cell.randomize = None;
+    cell
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -159,6 +197,17 @@ mod tests {
             ),
             0.0
         );
+    }
+
+    #[test]
+    fn force_excess_costs_only_above_the_soft_limit() {
+        let mut cfg = task().reward;
+        cfg.force_soft_limit = 8.0;
+        cfg.alpha_force_excess = 0.05;
+        assert_eq!(force_excess_reward(&cfg, 0.0), 0.0);
+        assert_eq!(force_excess_reward(&cfg, 8.0), 0.0);
+        assert!((force_excess_reward(&cfg, 28.0) + 1.0).abs() < 1e-12);
+        assert!(force_excess_reward(&cfg, 40.0) < force_excess_reward(&cfg, 28.0));
     }
 
     #[test]
@@ -211,6 +260,47 @@ mod tests {
             max_r = max_r.max(r);
         }
         assert!(max_r > 0.95 * t.start.goal_error_radius);
+    }
+
+    #[test]
+    fn cells_stay_in_their_ranges_and_cover_them() {
+        let t = task();
+        let ranges = t
+            .randomize
+            .clone()
+            .expect("configs/task.toml randomizes training");
+        let mut rng = StdRng::seed_from_u64(3);
+        let cells: Vec<TaskConfig> = (0..500)
+            .map(|_| sample_cell(&t, &ranges, &mut rng))
+            .collect();
+        let within = |v: f64, r: [f64; 2]| v >= r[0] - 1e-12 && v <= r[1] + 1e-12;
+        for c in &cells {
+            assert!(within(c.physics.friction, ranges.friction));
+            assert!(within(c.hole.clearance, ranges.clearance));
+            assert!(within(c.physics.servo_stiffness, ranges.servo_stiffness));
+            let tc = c.physics.servo_damping / c.physics.servo_stiffness;
+            assert!(within(tc, ranges.servo_time_constant));
+            for i in 0..3 {
+                assert!(
+                    (c.hole.position[i] - t.hole.position[i]).abs()
+                        <= ranges.hole_offset[i] + 1e-12
+                );
+            }
+            assert!(c.randomize.is_none());
+            assert_eq!(c.peg, t.peg);
+            assert_eq!(c.reward, t.reward);
+        }
+        // Both ends of the log-uniform servo range are reached, and its median is the geometric mean.
+        let mut k: Vec<f64> = cells.iter().map(|c| c.physics.servo_stiffness).collect();
+        k.sort_by(f64::total_cmp);
+        let [lo, hi] = ranges.servo_stiffness;
+        assert!(k[0] < lo * 1.1 && k[499] > hi / 1.1);
+        let geo = (lo * hi).sqrt();
+        assert!(
+            (k[250] / geo).ln().abs() < 0.15,
+            "median {} vs {geo}",
+            k[250]
+        );
     }
 
     #[test]

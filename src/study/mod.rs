@@ -4,7 +4,10 @@
 pub mod bench;
 pub mod dynamics;
 pub mod eval;
+pub mod heatmap;
 pub mod plots;
+pub mod robustness;
 pub mod scenarios;
+pub mod stats;
 pub mod trace;
 pub mod train;

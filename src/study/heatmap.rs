@@ -1,0 +1,82 @@
+//! The robustness heat map: variants down, policies across, each cell coloured by its success
+//! rate (red 0 % → green 100 %) and labelled with it.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use crate::error::Result;
+use crate::study::plots::{fonts, plot_error};
+
+/// Red → yellow → green for ≤ 50 → 75 → 100 %: the differences that matter are near the top.
+fn colour(success_pct: f64) -> RGBColor {
+    let t = ((success_pct - 50.0) / 50.0).clamp(0.0, 1.0);
+    let (r, g) = if t < 0.5 {
+        (230.0, 60.0 + 2.0 * t * 160.0)
+    } else {
+        (
+            230.0 - 2.0 * (t - 0.5) * 180.0,
+            220.0 - 2.0 * (t - 0.5) * 40.0,
+        )
+    };
+    RGBColor(r as u8, g as u8, 70)
+}
+
+/// `success[row][col]` in %, with row and column labels.
+pub fn success_heatmap(
+    path: &Path,
+    rows: &[String],
+    cols: &[String],
+    success: &[Vec<f64>],
+) -> Result<()> {
+    fonts();
+    let (cell_w, cell_h, left, top) = (120i32, 34i32, 230i32, 70i32);
+    let width = (left + cell_w * cols.len() as i32 + 20) as u32;
+    let height = (top + cell_h * rows.len() as i32 + 20) as u32;
+    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    let err = |e| plot_error(path, e);
+    root.fill(&WHITE).map_err(err)?;
+    let centre =
+        TextStyle::from(("sans-serif", 15).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
+    let head =
+        TextStyle::from(("sans-serif", 13).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom));
+    let side =
+        TextStyle::from(("sans-serif", 14).into_font()).pos(Pos::new(HPos::Right, VPos::Center));
+    root.draw(&Text::new(
+        "success % per variant and policy (red ≤ 50, yellow 75, green 100)",
+        (left, 18),
+        ("sans-serif", 18),
+    ))
+    .map_err(err)?;
+    for (j, c) in cols.iter().enumerate() {
+        let x = left + cell_w * j as i32 + cell_w / 2;
+        root.draw(&Text::new(c.clone(), (x, top - 6), head.clone()))
+            .map_err(err)?;
+    }
+    for (i, r) in rows.iter().enumerate() {
+        let y = top + cell_h * i as i32;
+        root.draw(&Text::new(
+            r.clone(),
+            (left - 8, y + cell_h / 2),
+            side.clone(),
+        ))
+        .map_err(err)?;
+        for (j, &s) in success[i].iter().enumerate() {
+            let x = left + cell_w * j as i32;
+            root.draw(&Rectangle::new(
+                [(x + 1, y + 1), (x + cell_w - 1, y + cell_h - 1)],
+                colour(s).filled(),
+            ))
+            .map_err(err)?;
+            root.draw(&Text::new(
+                format!("{s:.0}"),
+                (x + cell_w / 2, y + cell_h / 2),
+                centre.clone(),
+            ))
+            .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}

@@ -1,0 +1,108 @@
+//! Randomized training cells: every corner of `[randomize]` is reachable and physically stable
+//! on both arms, the scripted search still inserts there, and the environment draws a new cell
+//! per training episode while evaluation stays on the nominal one.
+
+use pegrl::config::RobotProfile;
+use pegrl::config::{RandomizeConfig, TaskConfig, default_eval_starts_path, load_eval_starts};
+use pegrl::sim::PegInHoleEnv;
+use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
+use pegrl::{Environment, Outcome, Policy};
+use rand::{SeedableRng, rngs::StdRng};
+
+use crate::sim_models::task;
+
+/// The 2⁶ corners of the ranges that change the physics (friction, hole x, y, z, clearance,
+/// servo stiffness), each with the slowest and fastest servo time constant.
+fn corners(nominal: &TaskConfig, r: &RandomizeConfig) -> Vec<TaskConfig> {
+    let mut cells = Vec::new();
+    for bits in 0..128u32 {
+        let pick = |k: u32, range: [f64; 2]| range[((bits >> k) & 1) as usize];
+        let mut c = nominal.clone();
+        c.randomize = None;
+        c.physics.friction = pick(0, r.friction);
+        for i in 0..3 {
+            let d = r.hole_offset[i];
+            c.hole.position[i] += pick(1 + i as u32, [-d, d]);
+        }
+        c.hole.clearance = pick(4, r.clearance);
+        c.physics.servo_stiffness = pick(5, r.servo_stiffness);
+        c.physics.servo_damping = c.physics.servo_stiffness * pick(6, r.servo_time_constant);
+        cells.push(c);
+    }
+    cells
+}
+
+fn episode(env: &mut PegInHoleEnv, policy: &mut dyn Policy, start: usize) -> (Outcome, f64) {
+    let mut obs = env.reset_eval(start).unwrap();
+    policy.begin_episode();
+    loop {
+        let step = env.step(&policy.act(&obs));
+        obs = step.observation;
+        if let Some(o) = step.outcome {
+            return (o, env.stats().peak_force);
+        }
+    }
+}
+
+#[test]
+fn every_corner_of_the_randomized_cell_is_stable_and_searchable_on_both_arms() {
+    let nominal = task();
+    let ranges = nominal
+        .randomize
+        .clone()
+        .expect("task.toml has [randomize]");
+    let starts = load_eval_starts(&default_eval_starts_path()).unwrap();
+    for robot in ["ur5e", "panda"] {
+        let profile = RobotProfile::by_name(robot).unwrap();
+        let (mut ok, mut n, mut peak) = (0, 0, 0.0f64);
+        for (k, cell) in corners(&nominal, &ranges).into_iter().enumerate() {
+            let mut policy = ScriptedPolicy::new(&cell, ScriptParams::moment());
+            let mut env = PegInHoleEnv::new(profile.clone(), cell.clone(), starts.clone())
+                .unwrap_or_else(|e| panic!("{robot} corner {k} ({cell:?}) cannot be built: {e}"));
+            let (outcome, p) = episode(&mut env, &mut policy, k % starts.len());
+            assert_ne!(
+                outcome,
+                Outcome::Unstable,
+                "{robot} corner {k} went unstable"
+            );
+            n += 1;
+            ok += usize::from(outcome == Outcome::Success);
+            peak = peak.max(p);
+        }
+        println!("{robot}: moment-guided search inserts at {ok}/{n} corners, max peak {peak:.1} N");
+        // The script fails at some corners for its own reasons (with the softest servos the
+        // peg's weight leaves the tip 0.8 mm below its hover target, past the script's 0.5 mm
+        // tolerance); the cell itself must stay workable.
+        assert!(
+            ok * 10 >= n * 6,
+            "{robot}: the search inserts at only {ok}/{n} corners"
+        );
+    }
+}
+
+#[test]
+fn training_episodes_draw_new_cells_and_evaluation_stays_nominal() {
+    let nominal = task();
+    let mut env = PegInHoleEnv::by_name("ur5e", nominal.clone()).unwrap();
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut frictions = Vec::new();
+    for _ in 0..3 {
+        env.reset(&mut rng).unwrap();
+        frictions.push(env.task().physics.friction);
+        assert!(env.task().randomize.is_none());
+    }
+    assert!(frictions.windows(2).all(|w| w[0] != w[1]), "{frictions:?}");
+    let hole = env.hole_world();
+    env.reset_eval(0).unwrap();
+    assert_eq!(env.task(), &nominal);
+    assert_ne!(
+        env.hole_world(),
+        hole,
+        "the nominal hole is back for evaluation"
+    );
+    // The same seed draws the same cells.
+    let mut again = PegInHoleEnv::by_name("ur5e", nominal).unwrap();
+    let mut rng = StdRng::seed_from_u64(5);
+    again.reset(&mut rng).unwrap();
+    assert_eq!(again.task().physics.friction, frictions[0]);
+}
