@@ -59,7 +59,10 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
     assert!(rows.iter().all(|r| r.report.episodes == 1));
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert_eq!(md.lines().count(), 2 + 9, "{md}");
-    assert!(md.contains("UR5e model on Panda, zero-shot") && md.contains("| < 1 |"));
+    assert!(md.contains("UR5e model on Panda, zero-shot"));
+    // The paper gives no figure for scenario 4: its paper columns are "–".
+    let row4 = md.lines().find(|l| l.starts_with("| 4 |")).unwrap();
+    assert!(row4.ends_with("| – | – |"), "{row4}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("study.json")).unwrap()).unwrap();
     assert_eq!(json.as_array().unwrap().len(), 9);

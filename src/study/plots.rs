@@ -379,7 +379,7 @@ mod bar_tests {
                 label: "4: Panda→UR5e 0-shot".into(),
                 success_pct: 10.0,
                 mean_steps: 190.0,
-                paper_success_pct: Some(1.0),
+                paper_success_pct: None,
                 paper_mean_steps: None,
                 scripted: false,
             },

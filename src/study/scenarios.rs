@@ -39,7 +39,8 @@ pub struct Scenario {
     pub paper_mean_steps: Option<f64>,
 }
 
-/// The five scenarios with the paper's figures (scenario 4: "lower than 1" %, no steps given).
+/// The five scenarios with the paper's figures. Scenario 4 has none: the paper says only that
+/// the UR5e's performance "is dropped relatively" with the Panda model.
 pub fn scenarios() -> Vec<Scenario> {
     vec![
         Scenario {
@@ -71,7 +72,7 @@ pub fn scenarios() -> Vec<Scenario> {
             name: "Panda model on UR5e, zero-shot",
             model: PANDA_MODEL,
             robot: "ur5e",
-            paper_success_pct: Some(1.0),
+            paper_success_pct: None,
             paper_mean_steps: None,
         },
         Scenario {
@@ -178,10 +179,7 @@ pub fn markdown_table(rows: &[StudyRow]) -> String {
             Some(sc) => (sc.id.to_string(), sc.paper_success_pct, sc.paper_mean_steps),
             None => ("–".into(), None, None),
         };
-        let paper_s = match (&r.scenario, paper_s) {
-            (Some(sc), Some(_)) if sc.id == 4 => "< 1".to_string(),
-            (_, v) => fmt_opt(v, 2),
-        };
+        let paper_s = fmt_opt(paper_s, 2);
         s += &format!(
             "| {id} | {} | {:.0} | {:.1} | {} | {:.1} / {:.1} | {} | {} | {paper_s} | {} |\n",
             r.label,
