@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIN := target/release/pegrl
 export OPENBLAS_NUM_THREADS := 1
 
-.PHONY: setup build run test lint smoke bench study clean-mujoco
+.PHONY: setup build run test smoke bench study robustness clean-mujoco
 
 # Fetch libmujoco 3.17.0 from the PyPI wheel into third_party/ (a no-op when present).
 setup:
@@ -13,11 +13,12 @@ build: setup
 	$(CARGO) build --release
 
 # Evaluate the shipped UR5e checkpoint on the 100 fixed starts, then the whole study (the
-# five transfer scenarios and the scripted baselines; table and charts in results/).
+# five transfer scenarios and the scripted baselines) and the robustness variants; tables and
+# charts in results/.
 run: build
 	$(BIN) eval --robot ur5e
-	@if [ -f checkpoints/panda.mpk ] && [ -f checkpoints/panda_from_ur5e.mpk ]; then $(BIN) study; \
-	else echo "checkpoints/panda.mpk or panda_from_ur5e.mpk missing: study skipped"; fi
+	@if [ -f checkpoints/panda.mpk ] && [ -f checkpoints/panda_from_ur5e.mpk ]; then $(BIN) study && $(BIN) robustness; \
+	else echo "checkpoints/panda.mpk or panda_from_ur5e.mpk missing: study and robustness skipped"; fi
 
 # All tests (release: several of them train or simulate), formatting and lints.
 test: setup
@@ -34,6 +35,9 @@ bench: build
 
 study: build
 	$(BIN) study
+
+robustness: build
+	$(BIN) robustness
 
 clean-mujoco:
 	rm -rf third_party/mujoco

@@ -65,3 +65,38 @@ fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {
         on_panda.outcomes
     );
 }
+
+/// A condition of the randomized training range the agents never met on the nominal cell:
+/// friction 0.8 (nominal 0.5), the first ten fixed starts. The UR5e agent inserts on at
+/// least nine, and no episode presses past 100 N.
+#[test]
+fn shipped_ur5e_policy_inserts_gently_at_friction_0_8() {
+    use pegrl::config::{RobotProfile, default_eval_starts_path, load_eval_starts};
+    use pegrl::sim::PegInHoleEnv;
+    use pegrl::study::eval::{Deterministic, evaluate};
+    use pegrl::study::robustness::{Starts, Variant, variant_task};
+
+    let nominal = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+    let variant = Variant {
+        name: "friction 0.8".into(),
+        set: [("physics.friction".to_string(), toml::Value::Float(0.8))].into(),
+        starts: Starts::Fixed {
+            goal_error_scale: 1.0,
+        },
+    };
+    let task = variant_task(&nominal, &variant).unwrap();
+    assert_eq!(task.physics.friction, 0.8);
+    let starts = load_eval_starts(&default_eval_starts_path()).unwrap()[..STARTS].to_vec();
+    let mut env = PegInHoleEnv::new(RobotProfile::by_name("ur5e").unwrap(), task, starts).unwrap();
+    let path = project_root()
+        .join("checkpoints")
+        .join(scenarios::UR5E_MODEL);
+    let mut agent = scenarios::load_agent(&path).unwrap();
+    let r = evaluate(&mut env, &mut Deterministic(&mut agent), STARTS).unwrap();
+    eprintln!(
+        "UR5e agent at friction 0.8: {}/{STARTS}, peak force max {:.1} N",
+        r.successes, r.max_peak_force
+    );
+    assert!(r.successes >= STARTS - 1, "{:?}", r.outcomes);
+    assert!(r.max_peak_force <= 100.0, "peak {:.1} N", r.max_peak_force);
+}

@@ -221,8 +221,7 @@ pub fn recipes(opts: &StudyOptions) -> [TrainRecipe; 3] {
             init: None,
             steps: opts.ur5e_steps,
             eval_every: 5_000,
-            // The shipped UR5e run predates the moment-guided search.
-            demonstrator: ScriptParams::spiral(),
+            demonstrator: ScriptParams::moment(),
             critic_only_until: 0,
         },
         TrainRecipe {
@@ -271,7 +270,9 @@ fn train_recipe(recipe: &TrainRecipe, seed: u64, dir: &Path, task: &TaskConfig) 
         _ => None,
     };
     opts.eval_every = recipe.eval_every;
-    opts.eval_episodes = 20;
+    // Validation on randomized training-distribution cells swings more than on the nominal
+    // one: 50 starts per evaluation.
+    opts.eval_episodes = 50;
     opts.checkpoint_every = 5_000;
     opts.env_name = recipe.robot.to_string();
     opts.task_config = toml::to_string(task).unwrap_or_default();
