@@ -221,3 +221,78 @@ fn critic_only_updates_leave_actor_and_alpha_untouched() {
     agent.update(&b);
     assert_ne!(agent.act(&obs, true), action_before);
 }
+
+/// Sum and sum of squares of every float parameter of a module (a fingerprint of its weights).
+struct Fingerprint(f64, f64);
+impl<B: burn::tensor::backend::Backend> burn::module::ModuleVisitor<B> for Fingerprint {
+    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<B, D>>) {
+        for v in p.val().into_data().to_vec::<f32>().unwrap() {
+            self.0 += v as f64;
+            self.1 += (v as f64) * (v as f64);
+        }
+    }
+}
+
+fn fingerprint<B: burn::tensor::backend::Backend, M: Module<B>>(m: &M) -> [f64; 2] {
+    let mut f = Fingerprint(0.0, 0.0);
+    m.visit(&mut f);
+    [f.0, f.1]
+}
+
+/// The SAC update of the shipped configuration (behaviour cloning on, a quarter of the batch
+/// demonstrations), then critic-only steps, from a fixed seed and batch: losses and weights
+/// must follow the recorded trajectory to f32 tolerance. Any restructuring or speed-up of the
+/// update has to reproduce it (recorded from the update at commit 91163df).
+#[test]
+fn update_reproduces_the_recorded_trajectory() {
+    let cfg = SacConfig {
+        bc_weight: 0.4,
+        ..small_config()
+    };
+    let mut agent = SacAgent::<Backend>::new(cfg, 24, 9, 11, &Default::default()).unwrap();
+    let mut batch = random_batch(24, 9, 64, 5);
+    for (i, d) in batch.demo.iter_mut().enumerate() {
+        *d = if i % 4 == 0 { 1.0 } else { 0.0 };
+    }
+    let mut seen = Vec::new();
+    for k in 0..6 {
+        let s = if k < 4 {
+            agent.update(&batch)
+        } else {
+            agent.update_critic(&batch)
+        };
+        seen.push([s.critic_loss, s.actor_loss, s.entropy_coef_loss, s.alpha, s.entropy]);
+    }
+    let weights = [
+        fingerprint(agent.actor()),
+        fingerprint(agent.critic()),
+        fingerprint(agent.target_critic()),
+    ];
+    println!("stats {seen:?}\nweights {weights:?} log_alpha {}", agent.log_alpha());
+    let nan = f32::NAN;
+    let recorded: [[f32; 5]; 6] = [
+        [35.14306, -5.2172246, 0.0, 1.0, 5.7479944],
+        [33.293472, -5.1475134, -0.0044046296, 0.99970007, 5.6820974],
+        [30.765446, -5.0656166, -0.008753004, 0.9994002, 5.5892086],
+        [34.45573, -5.091871, -0.013159175, 0.99910057, 5.6237717],
+        [31.463383, nan, -0.017388351, 0.998801, 5.493617],
+        [33.304573, nan, -0.017646587, 0.998801, 5.7088623],
+    ];
+    for (k, (got, want)) in seen.iter().zip(&recorded).enumerate() {
+        for (g, w) in got.iter().zip(want) {
+            let same = (g.is_nan() && w.is_nan()) || (g - w).abs() <= 1e-4 * (1.0 + w.abs());
+            assert!(same, "step {k}: {got:?} vs recorded {want:?}");
+        }
+    }
+    let recorded_weights = [
+        [-2.174509405187564, 16.939622172485283],
+        [1.8111793432035483, 39.00301186111951],
+        [2.243406076748215, 39.046634689151325],
+    ];
+    for (got, want) in weights.iter().zip(&recorded_weights) {
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{weights:?}");
+        }
+    }
+    assert!((agent.log_alpha() - (-0.0011997247)).abs() < 1e-7);
+}
