@@ -1,6 +1,7 @@
 //! Command-line interface: parse with clap, validate once, run one subcommand.
 //!
-//! `train`, `eval`, `study`, `bench` and `pendulum`; every error reaches `main` as one line.
+//! `train`, `eval`, `study`, `robustness`, `bench`, `trace` and `pendulum`; every error reaches
+//! `main` as one line.
 
 use std::path::PathBuf;
 

@@ -1,6 +1,6 @@
 //! The shipped checkpoints are real policies: on the first ten fixed evaluation starts of its
 //! arm (deterministic policy, the same starts as `pegrl eval`) each inserts the peg at least as
-//! often as the README's 100-start figure implies, allowing one start of slack for
+//! often as the 100-start figure of docs/results.md implies, allowing one start of slack for
 //! floating-point differences between machines. Each also beats the scripted spiral search
 //! on mean steps over the same starts.
 
@@ -49,7 +49,7 @@ fn shipped_fine_tuned_policy_inserts_on_the_panda_faster_than_the_scripted_searc
     inserts_faster_than_the_script("panda", scenarios::FINETUNED_MODEL);
 }
 
-/// The asymmetry of the zero-shot scenarios (README, *Transfer study*): the Panda's policy
+/// The asymmetry of the zero-shot scenarios (docs/results.md): the Panda's policy
 /// still inserts on the slower UR5e, the UR5e's collides on the faster, stiffer Panda.
 #[test]
 fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {

@@ -3,7 +3,7 @@
 //!
 //! The update follows SB3 `sac/sac.py` `SAC.train` step by step (α first, then critics, then
 //! actor, then Polyak; same losses, same detach points), with the speed-ups measured in
-//! `shared/notes/mujoco-rs-and-burn.md`: next actions and target critics on the inner backend
+//! `docs/performance.md`: next actions and target critics on the inner backend
 //! (no graph), the actor loss through a `no_grad()` copy of the critics (the gradient still
 //! flows to the action, but no critic weight gradients are computed), Polyak in tensors.
 
@@ -352,7 +352,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
 
         // 5. Actor step through the updated critics (SB3 evaluates them after the critic
         //    step). `no_grad()` makes the critic weights constants: the gradient reaches the
-        //    actions, and no critic weight gradients are built (notes: ~4 ms saved).
+        //    actions, and no critic weight gradients are built (measured: ~4 ms saved, docs/performance.md).
         let actor_loss_value = match policy {
             Some((actions_pi, log_prob, policy_action)) => self.actor_step(
                 obs,

@@ -8,7 +8,7 @@
 //!
 //! Loading reads the bytes once, decodes only the metadata first and validates format version
 //! and sizes *before* the tensors are loaded (Burn accepts a record of other layer sizes
-//! silently; see the notes), then decodes the full record with `NamedMpkBytesRecorder` (the same
+//! silently), then decodes the full record with `NamedMpkBytesRecorder` (the same
 //! named-MessagePack encoding as the file recorder), and finally checks every tensor shape
 //! against a freshly built model. Every failure is one `Error::Checkpoint` line.
 

@@ -2,15 +2,15 @@
 //!
 //! Both critics live in one module ([`TwinCritic`]) whose weights are stacked along a leading
 //! axis of 2, so each layer of both critics is one batched matmul (see
-//! `shared/notes/mujoco-rs-and-burn.md`: fewer, larger ops are what makes the update fast). The
+//! `docs/performance.md`: fewer, larger ops are what makes the update fast). The
 //! first critic layer is split into an observation part and an action part, which avoids a
 //! `cat` of `[obs, act]` in every forward pass. Weights are drawn from the caller's seeded
 //! `StdRng` with PyTorch's `nn.Linear` default, U(−1/√fan_in, 1/√fan_in) for weights and biases
 //! (`torch/nn/modules/linear.py`, `reset_parameters`), so SB3's starting point is matched and
-//! there is no lazy initialization (Burn's lazy init made clones diverge; see the notes).
+//! there is no lazy initialization (Burn's lazy init made clones of a fresh module diverge).
 //!
 //! The generic is literally named `B`: `#[derive(Module)]` silently treated fields as constants
-//! with another name (notes, "Burn 0.21 record pitfalls").
+//! with another name (Burn 0.21 treats its fields as constants).
 
 use burn::module::{Module, Param};
 use burn::tensor::activation::relu;

@@ -4,7 +4,7 @@
 //! the online parameters by [`ParamId`] (on the inner backend, no graph), then a
 //! [`ModuleMapper`] rewrites each target parameter. The targets stay on the inner backend;
 //! `valid()`, `Param::map`, the optimizer step and record loading all keep parameter ids, so
-//! target and online parameters match by id (notes: a host round trip cost 7.6 ms per update).
+//! target and online parameters match by id (a host round trip was measured at 7.6 ms per update).
 
 use std::collections::HashMap;
 

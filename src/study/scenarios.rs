@@ -245,7 +245,7 @@ pub fn recipes(opts: &StudyOptions) -> [TrainRecipe; 3] {
     ]
 }
 
-/// Fine-tuning updates only the critics up to this env step (about 5k demonstration steps,
+/// Fine-tuning updates only the critics up to this env step (about 2.8k demonstration steps,
 /// then 5k steps of the other arm's policy acting on the new one).
 pub const FINETUNE_CRITIC_ONLY_UNTIL: u64 = 10_000;
 

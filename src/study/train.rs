@@ -216,8 +216,8 @@ pub fn train(
 /// [`train`], seeding the replay buffer of a run from scratch with `opts.demo_episodes`
 /// episodes of `demonstrator` (noisy actions, stored like any other transition; SAC is
 /// off-policy, so it learns from them as from its own). Without them the agent must stumble on
-/// the hole by chance before the success bonus reaches its critic: in the first session that
-/// had not happened once in 150k steps. Fine-tuned runs take them too (on the new robot, so
+/// the hole by chance before the success bonus reaches its critic: without them no run
+/// inserted once in 150k steps (docs/experiments.md). Fine-tuned runs take them too (on the new robot, so
 /// scratch and fine-tuned runs see the same demonstrations and differ only in the initial
 /// agent); resumed runs take none, their demonstrations are reloaded from `<out>.demos`.
 pub fn train_with_demonstrator(
