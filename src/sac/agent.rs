@@ -66,6 +66,28 @@ impl ScalarAdam {
     }
 }
 
+/// One minibatch on the device, with the step's noise draws.
+struct StepInputs<B: AutodiffBackend> {
+    obs: Tensor<B, 2>,
+    actions: Tensor<B, 2>,
+    next_obs: Tensor<B::InnerBackend, 2>,
+    rewards: Tensor<B::InnerBackend, 2>,
+    terminated: Tensor<B::InnerBackend, 2>,
+    /// 1 on demonstration rows (`[batch, 1]`); `None` when cloning is off or none are in it.
+    demo: Option<Tensor<B::InnerBackend, 2>>,
+    noise_pi: Tensor<B, 2>,
+    noise_next: Tensor<B::InnerBackend, 2>,
+}
+
+/// The current policy on a batch: sampled actions with their log-probabilities (graph kept),
+/// and `tanh(mean)` where it is cloned toward demonstrations.
+struct PolicySample<B: AutodiffBackend> {
+    actions: Tensor<B, 2>,
+    log_prob: Tensor<B, 2>,
+    deterministic: Option<Tensor<B, 2>>,
+    mean_log_prob: f32,
+}
+
 /// Soft Actor-Critic (Haarnoja et al. 2018, arXiv:1812.05905) for actions in [−1, 1]^n.
 pub struct SacAgent<B: AutodiffBackend> {
     pub(crate) config: SacConfig,
@@ -256,171 +278,174 @@ impl<B: AutodiffBackend> SacAgent<B> {
         action.into_data().to_vec::<f32>().unwrap_or_default()
     }
 
-    /// One SAC gradient step on `batch` (SB3 `SAC.train`, one iteration of its loop).
+    /// One SAC gradient step on `batch` (SB3 `SAC.train`, one iteration of its loop):
+    /// entropy coefficient, critics, actor, targets, in SB3's order. The losses of the step
+    /// use α from before its update, as SB3's do.
     pub fn update(&mut self, batch: &Batch) -> UpdateStats {
-        self.update_parts(batch, true)
-    }
-
-    /// A gradient step of the critics (and their targets) alone: actor and entropy
-    /// coefficient stay as they are. Fine-tuning on a new robot starts with these, so the
-    /// actor is first steered by a critic that has seen the new robot (`actor_loss` is NaN).
-    pub fn update_critic(&mut self, batch: &Batch) -> UpdateStats {
-        self.update_parts(batch, false)
-    }
-
-    fn update_parts(&mut self, batch: &Batch, train_actor: bool) -> UpdateStats {
-        let n = batch.size;
-        let (o, a) = (self.obs_size, self.action_size);
-        let device = self.device.clone();
-        let inner_device = device.clone();
-        let (lo, hi) = (self.config.log_std_min, self.config.log_std_max);
-        let target_entropy = self.config.target_entropy(a);
-
-        let obs = Tensor::<B, 2>::from_data(TensorData::new(batch.obs.clone(), [n, o]), &device);
-        let actions =
-            Tensor::<B, 2>::from_data(TensorData::new(batch.actions.clone(), [n, a]), &device);
-        let next_obs = Tensor::<B::InnerBackend, 2>::from_data(
-            TensorData::new(batch.next_obs.clone(), [n, o]),
-            &inner_device,
-        );
-        let rewards = Tensor::<B::InnerBackend, 2>::from_data(
-            TensorData::new(batch.rewards.clone(), [n, 1]),
-            &inner_device,
-        );
-        let terminated = Tensor::<B::InnerBackend, 2>::from_data(
-            TensorData::new(batch.terminated.clone(), [n, 1]),
-            &inner_device,
-        );
-        let noise_pi = self.noise::<B>(n, &device);
-        let noise_next = self.noise::<B::InnerBackend>(n, &inner_device);
-
-        // 1. Reparameterized actions of the current policy (graph kept for the actor loss).
-        //    Critic-only steps build no actor graph: one that never reaches `backward` is
-        //    never freed by Burn's autodiff (measured: a fine-tune slowed from 40 to 9 steps/s).
-        let cloning =
-            train_actor && self.config.bc_weight > 0.0 && batch.demo.iter().any(|&d| d > 0.0);
-        let policy = train_actor.then(|| {
-            let (mean, log_std) = self.actor.forward(obs.clone());
-            let policy_action = cloning.then(|| mean.clone().tanh());
-            let (actions_pi, log_prob) = sample_squashed(mean, log_std.clamp(lo, hi), noise_pi);
-            (actions_pi, log_prob, policy_action)
-        });
-
-        // 2. Entropy coefficient first, with the detached log-probabilities (SB3 order; the
-        //    losses of this step use α before its update).
-        let (log_alpha, alpha) = (self.log_alpha, self.log_alpha.exp());
-        let mut mean_log_prob = f32::NAN;
-        if let Some((_, log_prob, _)) = &policy {
-            mean_log_prob = log_prob.clone().inner().mean().into_scalar().elem::<f32>();
-            let grad = entropy_coef_grad(mean_log_prob, target_entropy);
-            self.alpha_optim.step(
-                &mut self.log_alpha,
-                grad,
-                self.config.entropy_lr,
-                self.config.adam_eps as f64,
-            );
-        }
-
-        // 3. Soft Bellman target, entirely on the inner backend (SB3 `th.no_grad()`).
-        let actor_inner = self.actor.valid();
-        let (next_mean, next_log_std) = actor_inner.forward(next_obs.clone());
-        let (next_actions, next_log_prob) =
-            sample_squashed(next_mean, next_log_std.clamp(lo, hi), noise_next);
-        if policy.is_none() {
-            mean_log_prob = next_log_prob.clone().mean().into_scalar().elem::<f32>();
-        }
-        let alpha_loss = entropy_coef_loss(log_alpha, mean_log_prob, target_entropy);
-        let next_q = self.target.min_q(next_obs, next_actions);
-        let target_q = soft_target(
-            rewards,
-            terminated,
-            next_q,
-            next_log_prob,
-            self.config.gamma,
-            alpha,
-        );
-
-        // 4. Critic step.
-        let demo_actions = cloning.then(|| actions.clone());
-        let q = self.critic.forward(obs.clone(), actions);
-        let loss_c = critic_loss(q, Tensor::from_inner(target_q));
-        let critic_loss_value: f32 = loss_c.clone().inner().into_scalar().elem::<f32>();
-        let grads = GradientsParams::from_grads(loss_c.backward(), &self.critic);
-        let placeholder = self.critic_placeholder();
-        let critic = std::mem::replace(&mut self.critic, placeholder);
-        self.critic = self.critic_optim.step(self.config.critic_lr, critic, grads);
-
-        // 5. Actor step through the updated critics (SB3 evaluates them after the critic
-        //    step). `no_grad()` makes the critic weights constants: the gradient reaches the
-        //    actions, and no critic weight gradients are built (measured: ~4 ms saved, docs/performance.md).
-        let actor_loss_value = match policy {
-            Some((actions_pi, log_prob, policy_action)) => self.actor_step(
-                obs,
-                actions_pi,
-                log_prob,
-                alpha,
-                policy_action,
-                demo_actions,
-                batch,
-            ),
-            None => f32::NAN,
-        };
-
-        // 6. Target critics (SB3 `target_update_interval` = 1).
-        let placeholder = self.critic_placeholder().valid();
-        let target = std::mem::replace(&mut self.target, placeholder);
-        let (target, _missing) =
-            soft_update::<B, TwinCritic<B>>(target, &self.critic, self.config.tau);
-        self.target = target;
-
+        let step = self.step_inputs(batch);
+        let alpha = self.alpha();
+        let policy = self.sample_policy(&step);
+        let mean_log_prob = policy.mean_log_prob;
+        let entropy_coef_loss = self.update_entropy(mean_log_prob);
+        let critic_loss = self.update_critics(&step, alpha);
+        let actor_loss = self.update_actor(step, policy, alpha);
+        self.soft_update_targets();
         UpdateStats {
-            critic_loss: critic_loss_value,
-            actor_loss: actor_loss_value,
-            entropy_coef_loss: alpha_loss,
+            critic_loss,
+            actor_loss,
+            entropy_coef_loss,
             alpha,
             entropy: -mean_log_prob,
         }
     }
 
-    /// The actor's loss and optimizer step; returns the loss.
-    #[allow(clippy::too_many_arguments)]
-    fn actor_step(
-        &mut self,
-        obs: Tensor<B, 2>,
-        actions_pi: Tensor<B, 2>,
-        log_prob: Tensor<B, 2>,
-        alpha: f32,
-        policy_action: Option<Tensor<B, 2>>,
-        demo_actions: Option<Tensor<B, 2>>,
-        batch: &Batch,
-    ) -> f32 {
-        let n = batch.size;
-        let inner_device = self.device.clone();
-        let frozen = self.critic.clone().no_grad();
-        let min_q_pi = frozen.min_q(obs.clone(), actions_pi);
-        let mut loss_a = actor_loss(log_prob, min_q_pi.clone(), alpha);
-        if let (Some(pi), Some(demo_actions)) = (policy_action, demo_actions) {
-            // Clone a demonstration only where the critic rates its action above the
-            // policy's (the Q-filter), weighted like TD3+BC by the batch's mean |Q|.
-            let q_demo = frozen.min_q(obs, demo_actions.clone()).inner();
-            let q_pi = min_q_pi.inner();
-            let better = q_demo.greater(q_pi.clone()).float();
-            let demo = Tensor::<B::InnerBackend, 2>::from_data(
-                TensorData::new(batch.demo.clone(), [n, 1]),
-                &inner_device,
-            );
-            let mask = Tensor::from_inner(better * demo);
-            let scale: f32 = q_pi.abs().mean().into_scalar().elem::<f32>();
-            let bc = bc_loss(pi, demo_actions, mask);
-            loss_a = loss_a + bc.mul_scalar(self.config.bc_weight * scale.max(1e-3));
+    /// A gradient step of the critics (and their targets) alone: actor and entropy
+    /// coefficient stay as they are (`actor_loss`, `entropy_coef_loss` and `entropy` are NaN).
+    /// Fine-tuning on a new robot starts with these, so the actor is first steered by a critic
+    /// that has seen the new robot; which steps are critic-only is the training loop's call.
+    pub fn update_critic(&mut self, batch: &Batch) -> UpdateStats {
+        let step = self.step_inputs(batch);
+        let alpha = self.alpha();
+        let critic_loss = self.update_critics(&step, alpha);
+        self.soft_update_targets();
+        UpdateStats {
+            critic_loss,
+            actor_loss: f32::NAN,
+            entropy_coef_loss: f32::NAN,
+            alpha,
+            entropy: f32::NAN,
         }
-        let actor_loss_value: f32 = loss_a.clone().inner().into_scalar().elem::<f32>();
-        let grads = GradientsParams::from_grads(loss_a.backward(), &self.actor);
+    }
+
+    /// The batch as tensors, and the step's two noise draws (policy, then next state). Both are
+    /// drawn whichever parts of the update run, so the noise stream does not depend on them.
+    fn step_inputs(&mut self, batch: &Batch) -> StepInputs<B> {
+        let n = batch.size;
+        let (o, a) = (self.obs_size, self.action_size);
+        let device = self.device.clone();
+        let inner = |v: &[f32], cols: usize| {
+            Tensor::<B::InnerBackend, 2>::from_data(TensorData::new(v.to_vec(), [n, cols]), &device)
+        };
+        let cloning = self.config.bc_weight > 0.0 && batch.demo.iter().any(|&d| d > 0.0);
+        StepInputs {
+            obs: Tensor::from_data(TensorData::new(batch.obs.clone(), [n, o]), &device),
+            actions: Tensor::from_data(TensorData::new(batch.actions.clone(), [n, a]), &device),
+            next_obs: inner(&batch.next_obs, o),
+            rewards: inner(&batch.rewards, 1),
+            terminated: inner(&batch.terminated, 1),
+            demo: cloning.then(|| inner(&batch.demo, 1)),
+            noise_pi: self.noise::<B>(n, &device),
+            noise_next: self.noise::<B::InnerBackend>(n, &device),
+        }
+    }
+
+    /// Reparameterized actions of the current policy, graph kept for the actor loss. Only a
+    /// full step builds it: a graph that never reaches `backward` is never freed by Burn's
+    /// autodiff (measured: a fine-tune slowed from 40 to 9 steps/s).
+    fn sample_policy(&mut self, step: &StepInputs<B>) -> PolicySample<B> {
+        let (lo, hi) = (self.config.log_std_min, self.config.log_std_max);
+        let (mean, log_std) = self.actor.forward(step.obs.clone());
+        let deterministic = step.demo.is_some().then(|| mean.clone().tanh());
+        let (actions, log_prob) =
+            sample_squashed(mean, log_std.clamp(lo, hi), step.noise_pi.clone());
+        let mean_log_prob = log_prob.clone().inner().mean().into_scalar().elem::<f32>();
+        PolicySample {
+            actions,
+            log_prob,
+            deterministic,
+            mean_log_prob,
+        }
+    }
+
+    /// Adam on log α with the detached mean log-probability; returns the loss at the α the
+    /// step started from.
+    fn update_entropy(&mut self, mean_log_prob: f32) -> f32 {
+        let target_entropy = self.config.target_entropy(self.action_size);
+        let loss = entropy_coef_loss(self.log_alpha, mean_log_prob, target_entropy);
+        let grad = entropy_coef_grad(mean_log_prob, target_entropy);
+        let (lr, eps) = (self.config.entropy_lr, self.config.adam_eps as f64);
+        self.alpha_optim.step(&mut self.log_alpha, grad, lr, eps);
+        loss
+    }
+
+    /// Critic step toward the soft Bellman target, which is computed entirely on the inner
+    /// backend (SB3 `th.no_grad()`); returns the critic loss.
+    fn update_critics(&mut self, step: &StepInputs<B>, alpha: f32) -> f32 {
+        let (lo, hi) = (self.config.log_std_min, self.config.log_std_max);
+        let (next_mean, next_log_std) = self.actor.valid().forward(step.next_obs.clone());
+        let (next_actions, next_log_prob) = sample_squashed(
+            next_mean,
+            next_log_std.clamp(lo, hi),
+            step.noise_next.clone(),
+        );
+        let next_q = self.target.min_q(step.next_obs.clone(), next_actions);
+        let target_q = soft_target(
+            step.rewards.clone(),
+            step.terminated.clone(),
+            next_q,
+            next_log_prob,
+            self.config.gamma,
+            alpha,
+        );
+        let q = self.critic.forward(step.obs.clone(), step.actions.clone());
+        let loss = critic_loss(q, Tensor::from_inner(target_q));
+        let loss_value: f32 = loss.clone().inner().into_scalar().elem::<f32>();
+        let grads = GradientsParams::from_grads(loss.backward(), &self.critic);
+        let placeholder = self.critic_placeholder();
+        let critic = std::mem::replace(&mut self.critic, placeholder);
+        self.critic = self.critic_optim.step(self.config.critic_lr, critic, grads);
+        loss_value
+    }
+
+    /// Actor step through the updated critics (SB3 evaluates them after the critic step),
+    /// plus the behaviour-cloning term when the batch has demonstrations; returns the loss.
+    /// `no_grad()` makes the critic weights constants: the gradient reaches the actions, and no
+    /// critic weight gradients are built (measured: ~4 ms saved, docs/performance.md).
+    fn update_actor(&mut self, step: StepInputs<B>, policy: PolicySample<B>, alpha: f32) -> f32 {
+        let frozen = self.critic.clone().no_grad();
+        let min_q_pi = frozen.min_q(step.obs.clone(), policy.actions);
+        let mut loss = actor_loss(policy.log_prob, min_q_pi.clone(), alpha);
+        if let (Some(pi), Some(demo)) = (policy.deterministic, step.demo) {
+            loss = loss + self.cloning_term(&frozen, step.obs, step.actions, pi, min_q_pi, demo);
+        }
+        let loss_value: f32 = loss.clone().inner().into_scalar().elem::<f32>();
+        let grads = GradientsParams::from_grads(loss.backward(), &self.actor);
         let placeholder = self.actor_placeholder();
         let actor = std::mem::replace(&mut self.actor, placeholder);
         self.actor = self.actor_optim.step(self.config.actor_lr, actor, grads);
         self.policy = None;
-        actor_loss_value
+        loss_value
+    }
+
+    /// Q-filtered behaviour cloning (Nair et al. 2018): clone a demonstration only where the
+    /// critic rates its action above the policy's, weighted like TD3+BC by the batch's mean |Q|.
+    fn cloning_term(
+        &self,
+        frozen: &TwinCritic<B>,
+        obs: Tensor<B, 2>,
+        demo_actions: Tensor<B, 2>,
+        policy_action: Tensor<B, 2>,
+        min_q_pi: Tensor<B, 2>,
+        demo: Tensor<B::InnerBackend, 2>,
+    ) -> Tensor<B, 1> {
+        let q_demo = frozen.min_q(obs, demo_actions.clone()).inner();
+        let q_pi = min_q_pi.inner();
+        let better = q_demo.greater(q_pi.clone()).float();
+        let mask = Tensor::from_inner(better * demo);
+        let scale: f32 = q_pi.abs().mean().into_scalar().elem::<f32>();
+        bc_loss(policy_action, demo_actions, mask)
+            .mul_scalar(self.config.bc_weight * scale.max(1e-3))
+    }
+
+    /// Polyak averaging of the target critics toward the critics (SB3
+    /// `target_update_interval` = 1). Both come from one module, so no parameter is missing.
+    fn soft_update_targets(&mut self) {
+        let placeholder = self.critic_placeholder().valid();
+        let target = std::mem::replace(&mut self.target, placeholder);
+        let (target, missing) =
+            soft_update::<B, TwinCritic<B>>(target, &self.critic, self.config.tau);
+        debug_assert_eq!(missing, 0, "target and critic parameters match by id");
+        self.target = target;
     }
 
     /// A tiny stand-in used while a module is moved through an optimizer step.
@@ -431,34 +456,5 @@ impl<B: AutodiffBackend> SacAgent<B> {
     fn actor_placeholder(&self) -> Actor<B> {
         let mut rng = StdRng::seed_from_u64(0);
         Actor::new(1, &[1], 1, &mut rng, &self.device)
-    }
-
-    /// Critic loss on `batch` without changing anything (for tests and diagnostics).
-    pub fn critic_loss_on(&mut self, batch: &Batch) -> f32 {
-        let n = batch.size;
-        let (o, a) = (self.obs_size, self.action_size);
-        let dev = self.device.clone();
-        let t = |v: &Vec<f32>, cols: usize| {
-            Tensor::<B::InnerBackend, 2>::from_data(TensorData::new(v.clone(), [n, cols]), &dev)
-        };
-        let (lo, hi) = (self.config.log_std_min, self.config.log_std_max);
-        let noise = self.noise::<B::InnerBackend>(n, &dev);
-        let actor = self.actor.valid();
-        let (m, s) = actor.forward(t(&batch.next_obs, o));
-        let (na, nlp) = sample_squashed(m, s.clamp(lo, hi), noise);
-        let nq = self.target.min_q(t(&batch.next_obs, o), na);
-        let y = soft_target(
-            t(&batch.rewards, 1),
-            t(&batch.terminated, 1),
-            nq,
-            nlp,
-            self.config.gamma,
-            self.alpha(),
-        );
-        let q = self
-            .critic
-            .valid()
-            .forward(t(&batch.obs, o), t(&batch.actions, a));
-        critic_loss(q, y).into_scalar().elem::<f32>()
     }
 }

@@ -246,7 +246,7 @@ pub fn recipes(opts: &StudyOptions) -> [TrainRecipe; 3] {
 }
 
 /// Fine-tuning updates only the critics up to this env step (about 2.8k demonstration steps,
-/// then 5k steps of the other arm's policy acting on the new one).
+/// then about 7k steps of the other arm's policy acting on the new one).
 pub const FINETUNE_CRITIC_ONLY_UNTIL: u64 = 10_000;
 
 /// Train one recipe into `dir/train/`, resuming a stopped run, then ship its best agent
