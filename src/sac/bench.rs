@@ -1,5 +1,7 @@
-//! `gradient_step_median`: the SPEC's performance figure for one SAC gradient step (batch 256,
-//! observation 24, action 9, paper networks: critic + actor + entropy + Polyak).
+//! `gradient_step_median`: the performance figure for one SAC gradient step of a configuration
+//! (the shipped one: batch 256, observation 24, action 9, paper networks, critic + actor +
+//! entropy + Polyak, with `demo_fraction` of each batch from demonstrations and behaviour
+//! cloning on them when `bc_weight` > 0).
 
 use std::time::{Duration, Instant};
 
@@ -18,23 +20,19 @@ pub const BENCH_OBS: usize = 24;
 pub const BENCH_ACT: usize = 9;
 
 /// Median wall time of one full gradient step (batch sampling included), after a warm-up,
-/// over `iterations` steps, with the default (paper) [`SacConfig`].
-pub fn gradient_step_median(iterations: usize) -> Result<Duration> {
-    gradient_step_median_with(&SacConfig::default(), BENCH_OBS, BENCH_ACT, iterations)
+/// over `iterations` steps, of `config` on the peg-in-hole task's sizes.
+pub fn gradient_step_median(config: &SacConfig, iterations: usize) -> Result<Duration> {
+    gradient_step_median_with(config, BENCH_OBS, BENCH_ACT, iterations)
 }
 
-/// The same for any config and sizes.
-pub fn gradient_step_median_with(
-    config: &SacConfig,
+/// A buffer of `capacity` random transitions.
+fn random_buffer(
+    capacity: usize,
     obs_size: usize,
     action_size: usize,
-    iterations: usize,
-) -> Result<Duration> {
-    let device = Default::default();
-    let mut agent = SacAgent::<Backend>::new(config.clone(), obs_size, action_size, 0, &device)?;
-    let capacity = 10_000.max(config.batch_size);
+    rng: &mut StdRng,
+) -> Result<ReplayBuffer> {
     let mut buffer = ReplayBuffer::new(capacity, obs_size, action_size)?;
-    let mut rng = StdRng::seed_from_u64(1);
     for _ in 0..capacity {
         let obs: Vec<f32> = (0..obs_size).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let next: Vec<f32> = (0..obs_size).map(|_| rng.gen_range(-1.0..1.0)).collect();
@@ -48,16 +46,39 @@ pub fn gradient_step_median_with(
             truncated: false,
         });
     }
+    Ok(buffer)
+}
+
+/// The same for any config and sizes.
+pub fn gradient_step_median_with(
+    config: &SacConfig,
+    obs_size: usize,
+    action_size: usize,
+    iterations: usize,
+) -> Result<Duration> {
+    let device = Default::default();
+    let mut agent = SacAgent::<Backend>::new(config.clone(), obs_size, action_size, 0, &device)?;
+    let mut rng = StdRng::seed_from_u64(1);
+    let buffer = random_buffer(
+        10_000.max(config.batch_size),
+        obs_size,
+        action_size,
+        &mut rng,
+    )?;
+    let demos = random_buffer(5_000, obs_size, action_size, &mut rng)?;
+    let demo_rows = (config.demo_fraction * config.batch_size as f32).round() as usize;
     let mut batch = Batch::default();
+    let mut step = |batch: &mut Batch, rng: &mut StdRng| {
+        buffer.sample_mixed_into(&demos, demo_rows, config.batch_size, rng, batch);
+        agent.update(batch);
+    };
     for _ in 0..10 {
-        buffer.sample_into(config.batch_size, &mut rng, &mut batch);
-        agent.update(&batch);
+        step(&mut batch, &mut rng);
     }
     let mut times = Vec::with_capacity(iterations.max(1));
     for _ in 0..iterations.max(1) {
         let start = Instant::now();
-        buffer.sample_into(config.batch_size, &mut rng, &mut batch);
-        agent.update(&batch);
+        step(&mut batch, &mut rng);
         times.push(start.elapsed());
     }
     times.sort();

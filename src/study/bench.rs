@@ -1,6 +1,7 @@
 //! `pegrl bench`: the SPEC's performance figures, measured side by side in one run.
 //!
-//! - one SAC gradient step (batch 256, paper networks, critic + actor + entropy + Polyak);
+//! - one SAC gradient step of the shipped configuration (`configs/sac.toml`: batch 256, paper
+//!   networks, critic + actor + entropy + Polyak, behaviour cloning on a quarter of the batch);
 //! - per robot, one environment learning step against the bare `mj_step` calls it contains;
 //! - per robot, end-to-end training steps/s (act + env step + buffer + one gradient step).
 
@@ -28,11 +29,13 @@ pub struct BenchReport {
 }
 
 /// End-to-end training throughput on `env` over `steps` steps after a 300-step warm fill.
-pub fn training_throughput(env: &mut dyn Environment, steps: u64) -> Result<f64> {
-    let cfg = SacConfig::default();
+pub fn training_throughput(env: &mut dyn Environment, cfg: &SacConfig, steps: u64) -> Result<f64> {
     let (o, a) = (env.observation_size(), env.action_size());
     let mut agent = SacAgent::<Backend>::new(cfg.clone(), o, a, 0, &Default::default())?;
     let mut buffer = ReplayBuffer::new(100_000, o, a)?;
+    // Demonstration rows come from the warm-up transitions, as many as the recipe's fraction.
+    let mut demos = ReplayBuffer::new(10_000, o, a)?;
+    let demo_rows = (cfg.demo_fraction * cfg.batch_size as f32).round() as usize;
     let mut rng = StdRng::seed_from_u64(0);
     let mut batch = Batch::default();
     let mut obs = env.reset(&mut rng)?;
@@ -48,16 +51,20 @@ pub fn training_throughput(env: &mut dyn Environment, steps: u64) -> Result<f64>
             agent.act(&obs, false)
         };
         let s = env.step(&action);
-        buffer.push(Transition {
+        let t = Transition {
             obs: &obs,
             action: &action,
             reward: s.reward,
             next_obs: &s.observation,
             terminated: s.terminated,
             truncated: s.truncated,
-        });
+        };
+        if step < warm {
+            demos.push(t);
+        }
+        buffer.push(t);
         if step >= warm {
-            buffer.sample_into(cfg.batch_size, &mut rng, &mut batch);
+            buffer.sample_mixed_into(&demos, demo_rows, cfg.batch_size, &mut rng, &mut batch);
             agent.update(&batch);
         }
         obs = if s.done() {
@@ -71,8 +78,9 @@ pub fn training_throughput(env: &mut dyn Environment, steps: u64) -> Result<f64>
 
 pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> Result<BenchReport> {
     let task = TaskConfig::load(&TaskConfig::default_path())?;
-    eprintln!("timing {gradient_steps} SAC gradient steps …");
-    let grad = crate::sac::bench::gradient_step_median(gradient_steps)?;
+    let sac = SacConfig::load(&crate::config::project_root().join("configs/sac.toml"))?;
+    eprintln!("timing {gradient_steps} SAC gradient steps of configs/sac.toml …");
+    let grad = crate::sac::bench::gradient_step_median(&sac, gradient_steps)?;
     let mut env_reports = Vec::new();
     let mut train_reports = Vec::new();
     for robot in ["ur5e", "panda"] {
@@ -82,7 +90,7 @@ pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> R
         eprintln!("timing {train_steps} training steps on {robot} …");
         train_reports.push((
             robot.to_string(),
-            training_throughput(&mut env, train_steps)?,
+            training_throughput(&mut env, &sac, train_steps)?,
         ));
     }
     let report = BenchReport {
@@ -92,8 +100,14 @@ pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> R
         training_steps_per_s: train_reports,
     };
     println!(
-        "SAC gradient step (batch 256, actor 64-64, critics 300-400, obs 24, act 9): median {:.2} ms over {} steps (target ≤ 8 ms)",
-        report.gradient_step_ms, gradient_steps
+        "SAC gradient step of configs/sac.toml (batch {}, actor {:?}, critics {:?}, obs 24, act 9, cloning weight {} on {:.0} % demonstrations): median {:.2} ms over {} steps (target ≤ 8 ms)",
+        sac.batch_size,
+        sac.actor_hidden,
+        sac.critic_hidden,
+        sac.bc_weight,
+        100.0 * sac.demo_fraction,
+        report.gradient_step_ms,
+        gradient_steps
     );
     println!(
         "| robot | env learning step (µs) | bare mj_step × {} (µs) | ratio (target ≤ 1.25) | training steps/s |",
