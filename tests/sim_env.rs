@@ -226,13 +226,24 @@ fn same_seed_gives_identical_trajectories() {
     assert_ne!(a, c);
 }
 
+/// Both arms speak the same interface: the observations they return have the size they
+/// declare, are finite and clipped, and one policy network fits both.
 #[test]
-fn observation_and_action_sizes_match_across_robots() {
-    let (u, p) = (env("ur5e"), env("panda"));
-    assert_eq!(u.observation_size(), p.observation_size());
-    assert_eq!(u.action_size(), 9);
-    assert_eq!(p.action_size(), 9);
-    assert_eq!(u.eval_starts(), 100);
+fn both_arms_return_observations_of_the_declared_size() {
+    let starts = load_eval_starts(&default_eval_starts_path()).unwrap();
+    let mut sizes = Vec::new();
+    for robot in ["ur5e", "panda"] {
+        let mut e = env(robot);
+        assert_eq!(e.eval_starts(), starts.len());
+        let mut obs = e.reset_eval(3).unwrap();
+        for _ in 0..5 {
+            assert_eq!(obs.len(), e.observation_size(), "{robot}");
+            assert!(obs.iter().all(|v| v.is_finite() && v.abs() <= 5.0), "{robot}: {obs:?}");
+            obs = e.step(&vec![0.3; e.action_size()]).observation;
+        }
+        sizes.push((e.observation_size(), e.action_size()));
+    }
+    assert_eq!(sizes[0], sizes[1]);
 }
 
 #[test]
