@@ -66,11 +66,11 @@ fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {
     );
 }
 
-/// A condition of the randomized training range the agents never met on the nominal cell:
-/// friction 0.8 (nominal 0.5), the first ten fixed starts. The UR5e agent inserts on at
-/// least nine, and no episode presses past 100 N.
+/// A cell the shipped UR5e agent never trained in: the hole moved 10 cm within the
+/// randomized range (`configs/robustness.toml`, "hole at 0.52 -0.08 0.10"), the first ten
+/// fixed starts. It inserts on at least nine, and no episode presses past 100 N.
 #[test]
-fn shipped_ur5e_policy_inserts_gently_at_friction_0_8() {
+fn shipped_ur5e_policy_inserts_where_the_hole_has_moved() {
     use pegrl::config::{RobotProfile, default_eval_starts_path, load_eval_starts};
     use pegrl::sim::PegInHoleEnv;
     use pegrl::study::eval::{Deterministic, evaluate};
@@ -78,14 +78,18 @@ fn shipped_ur5e_policy_inserts_gently_at_friction_0_8() {
 
     let nominal = TaskConfig::load(&TaskConfig::default_path()).unwrap();
     let variant = Variant {
-        name: "friction 0.8".into(),
-        set: [("physics.friction".to_string(), toml::Value::Float(0.8))].into(),
+        name: "hole at 0.52 -0.08 0.10".into(),
+        set: [(
+            "hole.position".to_string(),
+            toml::Value::Array(vec![0.52.into(), (-0.08).into(), 0.10.into()]),
+        )]
+        .into(),
         starts: Starts::Fixed {
             goal_error_scale: 1.0,
         },
     };
     let task = variant_task(&nominal, &variant).unwrap();
-    assert_eq!(task.physics.friction, 0.8);
+    assert_eq!(task.hole.position, [0.52, -0.08, 0.10]);
     let starts = load_eval_starts(&default_eval_starts_path()).unwrap()[..STARTS].to_vec();
     let mut env = PegInHoleEnv::new(RobotProfile::by_name("ur5e").unwrap(), task, starts).unwrap();
     let path = project_root()
@@ -94,7 +98,7 @@ fn shipped_ur5e_policy_inserts_gently_at_friction_0_8() {
     let mut agent = scenarios::load_agent(&path).unwrap();
     let r = evaluate(&mut env, &mut Deterministic(&mut agent), STARTS).unwrap();
     eprintln!(
-        "UR5e agent at friction 0.8: {}/{STARTS}, peak force max {:.1} N",
+        "UR5e agent with the hole moved: {}/{STARTS}, peak force max {:.1} N",
         r.successes, r.max_peak_force
     );
     assert!(r.successes >= STARTS - 1, "{:?}", r.outcomes);

@@ -238,7 +238,10 @@ fn both_arms_return_observations_of_the_declared_size() {
         let mut obs = e.reset_eval(3).unwrap();
         for _ in 0..5 {
             assert_eq!(obs.len(), e.observation_size(), "{robot}");
-            assert!(obs.iter().all(|v| v.is_finite() && v.abs() <= 5.0), "{robot}: {obs:?}");
+            assert!(
+                obs.iter().all(|v| v.is_finite() && v.abs() <= 5.0),
+                "{robot}: {obs:?}"
+            );
             obs = e.step(&vec![0.3; e.action_size()]).observation;
         }
         sizes.push((e.observation_size(), e.action_size()));
