@@ -29,11 +29,48 @@ fn read(path: &Path) -> Result<String> {
 }
 
 fn parse<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
-    let text = read(path)?;
-    toml::from_str(&text).map_err(|e| Error::Config {
+    parse_str(&read(path)?, path)
+}
+
+/// TOML text to `T`, refusing unknown keys (every config struct denies them), missing keys
+/// without a documented default, and any NaN or infinity, each named by its key.
+fn parse_str<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T> {
+    let config_err = |message: String| Error::Config {
         path: path.to_path_buf(),
-        message: e.message().to_string(),
-    })
+        message,
+    };
+    let table: toml::Table = toml::from_str(text).map_err(|e| config_err(e.message().into()))?;
+    check_finite(&table).map_err(config_err)?;
+    table
+        .try_into()
+        .map_err(|e: toml::de::Error| config_err(e.message().into()))
+}
+
+/// The first float of `table` (at any depth) that is NaN or infinite, as an error naming its
+/// key (`reward.success_bonus = inf is not a finite number`). Serde would pass them through,
+/// and one such number silently turns rewards or the physics into garbage.
+pub fn check_finite(table: &toml::Table) -> std::result::Result<(), String> {
+    fn walk(value: &toml::Value, key: &str) -> std::result::Result<(), String> {
+        match value {
+            toml::Value::Float(f) if !f.is_finite() => {
+                Err(format!("{key} = {f} is not a finite number"))
+            }
+            toml::Value::Array(items) => items
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, v)| walk(v, &format!("{key}[{i}]"))),
+            toml::Value::Table(t) => t.iter().try_for_each(|(k, v)| walk(v, &join(key, k))),
+            _ => Ok(()),
+        }
+    }
+    fn join(prefix: &str, key: &str) -> String {
+        if prefix.is_empty() {
+            key.to_string()
+        } else {
+            format!("{prefix}.{key}")
+        }
+    }
+    table.iter().try_for_each(|(k, v)| walk(v, k))
 }
 
 fn check(ok: bool, path: &Path, message: impl FnOnce() -> String) -> Result<()> {
@@ -278,6 +315,15 @@ pub struct ObservationConfig {
     pub torque: f64,
 }
 
+/// Upper bounds of the task's sizes (checked at load; documented in the README).
+pub const MAX_HOLE_SIDES: usize = 256;
+pub const MAX_SUBSTEPS: usize = 1_000;
+pub const MAX_TICKS_PER_STEP: usize = 100;
+pub const MAX_EPISODE_STEPS: usize = 100_000;
+/// Largest length of the task: peg, hole, start ranges, step size (m).
+pub const MAX_LENGTH: f64 = 1.0;
+pub const MAX_CONTROL_HZ: f64 = 10_000.0;
+
 /// The whole task (`configs/task.toml`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -304,15 +350,13 @@ impl TaskConfig {
 
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let path = Path::new("<string>");
-        let cfg: TaskConfig = toml::from_str(text).map_err(|e| Error::Config {
-            path: path.to_path_buf(),
-            message: e.message().to_string(),
-        })?;
+        let cfg: TaskConfig = parse_str(text, path)?;
         cfg.validate(path)?;
         Ok(cfg)
     }
 
     pub fn validate(&self, path: &Path) -> Result<()> {
+        self.validate_bounds(path)?;
         let pos = |v: f64, name: &str| {
             check(v.is_finite() && v > 0.0, path, || {
                 format!("{name} = {v} must be positive")
@@ -414,6 +458,50 @@ impl TaskConfig {
         pos(self.observation.force, "observation.force")?;
         pos(self.observation.torque, "observation.torque")?;
         Ok(())
+    }
+
+    /// Upper bounds on every size and length: past them the scene, the physics loop or the
+    /// start sampler would eat memory, spin, or overflow rather than fail.
+    fn validate_bounds(&self, path: &Path) -> Result<()> {
+        let counts = [
+            ("hole.sides", self.hole.sides, MAX_HOLE_SIDES),
+            ("physics.substeps", self.physics.substeps, MAX_SUBSTEPS),
+            ("physics.ticks_per_step", self.physics.ticks_per_step, MAX_TICKS_PER_STEP),
+            ("reward.max_steps", self.reward.max_steps, MAX_EPISODE_STEPS),
+        ];
+        for (name, value, max) in counts {
+            check(value <= max, path, || {
+                format!("{name} = {value} exceeds its upper bound {max}")
+            })?;
+        }
+        let lengths = [
+            ("peg.diameter", self.peg.diameter),
+            ("peg.length", self.peg.length),
+            ("hole.depth", self.hole.depth),
+            ("hole.wall", self.hole.wall),
+            ("start.height[0]", self.start.height[0]),
+            ("start.height[1]", self.start.height[1]),
+            ("start.off_axis", self.start.off_axis),
+            ("start.goal_error_radius", self.start.goal_error_radius),
+        ];
+        let deltas = self.controller.delta.iter().map(|&d| ("controller.delta", d));
+        for (name, v) in lengths.into_iter().chain(deltas) {
+            check(v.abs() <= MAX_LENGTH, path, || {
+                format!("{name} = {v} m exceeds {MAX_LENGTH} m")
+            })?;
+        }
+        check(self.physics.control_hz <= MAX_CONTROL_HZ, path, || {
+            format!(
+                "physics.control_hz = {} exceeds {MAX_CONTROL_HZ}",
+                self.physics.control_hz
+            )
+        })?;
+        check(self.hole.clearance < self.peg.diameter, path, || {
+            format!(
+                "hole.clearance = {} must be smaller than peg.diameter = {}",
+                self.hole.clearance, self.peg.diameter
+            )
+        })
     }
 
     /// Radius of the hole (m).

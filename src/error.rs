@@ -1,17 +1,30 @@
 //! The library's error type: every failure a user can cause, as one clear line.
+//!
+//! I/O variants leave the OS error to `source()`, so `{:#}` (anyhow's chain, as `main` prints)
+//! shows it once.
 
 use std::path::PathBuf;
 
-/// Errors raised by pegrl's library code. The binary prints them on one line and exits 2.
+/// Errors raised by pegrl's library code. The binary prints them on one line and exits 2
+/// (3 for [`Error::Diverged`], 128 + the signal for [`Error::Interrupted`]).
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
+    #[error("cannot write {path}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A folder, FIFO or device where a regular file was expected.
+    #[error("{path} is {kind}, not a regular file")]
+    NotAFile { path: PathBuf, kind: &'static str },
     #[error("invalid config {path}: {message}")]
     Config { path: PathBuf, message: String },
     #[error("invalid value: {0}")]
@@ -22,6 +35,37 @@ pub enum Error {
     Checkpoint { path: PathBuf, message: String },
     #[error("simulation: {0}")]
     Simulation(String),
+    /// Another process holds the run's lock.
+    #[error("{path} is in use by another training ({holder}); wait for it or choose another --out")]
+    Locked { path: PathBuf, holder: String },
+    /// A loss or parameter stopped being finite; nothing was written after the last good set.
+    #[error("training diverged at step {step}: {what}; {kept}")]
+    Diverged {
+        step: u64,
+        what: String,
+        kept: String,
+    },
+    /// SIGINT or SIGTERM: the current step was finished and a consistent set written.
+    #[error("interrupted by {signal_name} at step {step}; {saved}; {resume}")]
+    Interrupted {
+        signal: i32,
+        signal_name: &'static str,
+        step: u64,
+        saved: String,
+        resume: String,
+    },
+}
+
+impl Error {
+    /// The process exit code for this error: 2 (bad input or a failure), 3 (diverged), or
+    /// 128 + the signal number when stopped by a signal (the shell's convention).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Error::Diverged { .. } => 3,
+            Error::Interrupted { signal, .. } => (128 + signal.clamp(&1, &127)) as u8,
+            _ => 2,
+        }
+    }
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

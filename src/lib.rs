@@ -16,6 +16,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 pub mod classic;
 pub mod config;
+pub mod durable;
 pub mod env;
 pub mod error;
 pub mod sac;

@@ -1,4 +1,5 @@
-//! `pegrl`: thin entry point. Parse, run, print any error on one line, exit 2.
+//! `pegrl`: thin entry point. Parse, run, print any error on one line, exit 2 (3 when a
+//! training diverged, 128 + the signal when a signal stopped it).
 
 use std::process::ExitCode;
 
@@ -12,7 +13,10 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("pegrl: {err:#}");
-            ExitCode::from(2)
+            let code = err
+                .downcast_ref::<pegrl::Error>()
+                .map_or(2, pegrl::Error::exit_code);
+            ExitCode::from(code)
         }
     }
 }

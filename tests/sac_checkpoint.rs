@@ -123,6 +123,11 @@ fn file_size_matches_parameter_count() {
     agent.save(&path, &info()).unwrap();
     let actor = agent.actor().num_params();
     let critic = agent.critic().num_params();
+    // The bound checked before building a model counts the same parameters.
+    assert_eq!(
+        small_config().parameter_count(3, 2),
+        (actor + critic) as u128
+    );
     // actor + critic + target weights, plus two Adam moments each for actor and critic.
     let floats = actor * 3 + critic * 4;
     let bytes = std::fs::metadata(&path).unwrap().len() as usize;
@@ -210,7 +215,7 @@ fn wrong_version_or_shape_is_refused_before_loading() {
     let p = dir.join("v9.mpk");
     write_atomic(
         &p,
-        &patch(&bytes, "\"format_version\":1", "\"format_version\":9"),
+        &patch(&bytes, "\"format_version\":2", "\"format_version\":9"),
     )
     .unwrap();
     assert_checkpoint_error(load(&p, &keep()), "version");
@@ -245,8 +250,84 @@ fn wrong_version_or_shape_is_refused_before_loading() {
         "\"actor_hidden\":[16,16]",
         "\"actor_hidden\":[16,17]",
     );
+    // Unsigned, the lie is a checksum mismatch; re-signed, the size check refuses it.
     write_atomic(&p, &lied).unwrap();
     assert_checkpoint_error(load(&p, &keep()), "lying sizes");
+    write_atomic(&p, &resign(&lied)).unwrap();
+    assert_checkpoint_error(load(&p, &keep()), "lying sizes, re-signed");
+}
+
+/// Length of the SHA-256 trailer of a version-2 checkpoint (magic + digest).
+const TRAILER: usize = 40;
+
+/// `bytes` with the trailer recomputed, as a writer that meant the change would sign it.
+fn resign(bytes: &[u8]) -> Vec<u8> {
+    let record = &bytes[..bytes.len() - TRAILER];
+    let mut out = record.to_vec();
+    out.extend_from_slice(b"PEGRLSHA");
+    out.extend_from_slice(&pegrl::durable::sha256(record));
+    out
+}
+
+fn checkpoint_message(result: pegrl::Result<SacAgent<Backend>>) -> String {
+    match result {
+        Err(Error::Checkpoint { message, .. }) => message,
+        Err(e) => panic!("expected a checkpoint error, got {e}"),
+        Ok(_) => panic!("loaded without error"),
+    }
+}
+
+/// Issue 13, item 8: a flipped byte in the weights, bytes appended, a NaN weight (even with a
+/// valid checksum) and a folder or FIFO instead of a file are each refused with their reason.
+#[test]
+fn damaged_checkpoints_are_refused_with_the_reason() {
+    let dir = tmp_dir("integrity");
+    let path = dir.join("agent.mpk");
+    let agent = trained_agent();
+    agent.save(&path, &info()).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(&bytes[bytes.len() - TRAILER..][..8], b"PEGRLSHA");
+
+    // The first weight of the actor's first layer, found by its bytes.
+    let first = agent.actor().hidden[0].weight.val().into_data();
+    let pattern: Vec<u8> = first.as_slice::<f32>().unwrap()[..4]
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    let at = bytes
+        .windows(pattern.len())
+        .position(|w| w == pattern.as_slice())
+        .expect("weights stored as little-endian f32");
+
+    let mut flipped = bytes.clone();
+    flipped[at + 1] ^= 0x10;
+    let p = dir.join("flipped.mpk");
+    write_atomic(&p, &flipped).unwrap();
+    let m = checkpoint_message(load(&p, &keep()));
+    assert!(m.contains("checksum mismatch"), "{m}");
+
+    let mut appended = bytes.clone();
+    appended.extend_from_slice(b"tail");
+    write_atomic(&p, &appended).unwrap();
+    let m = checkpoint_message(load(&p, &keep()));
+    assert!(m.contains("4 unexpected bytes after the checksum"), "{m}");
+
+    let mut nan = bytes.clone();
+    nan[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    write_atomic(&p, &resign(&nan)).unwrap();
+    let m = checkpoint_message(load(&p, &keep()));
+    assert!(m.contains("actor.hidden.0.weight is not finite"), "{m}");
+
+    let folder = dir.join("folder.mpk");
+    std::fs::create_dir_all(&folder).unwrap();
+    let err = load(&folder, &keep()).err().unwrap().to_string();
+    assert!(err.ends_with("is a folder, not a regular file"), "{err}");
+    let fifo = dir.join("fifo.mpk");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if made.is_ok_and(|s| s.success()) {
+        let err = load(&fifo, &keep()).err().unwrap().to_string();
+        assert!(err.ends_with("is a FIFO, not a regular file"), "{err}");
+    }
 }
 
 #[test]

@@ -101,6 +101,15 @@ impl<B: AutodiffBackend> SacAgent<B> {
                 "observation and action sizes must be positive, got {obs_size} and {action_size}"
             )));
         }
+        let params = config.parameter_count(obs_size, action_size);
+        if params > super::config::MAX_PARAMETERS {
+            return Err(Error::Invalid(format!(
+                "networks actor {:?}, critic {:?} have {params} parameters, more than {}",
+                config.actor_hidden,
+                config.critic_hidden,
+                super::config::MAX_PARAMETERS
+            )));
+        }
         let mut init_rng = StdRng::seed_from_u64(seed);
         let actor = Actor::new(
             obs_size,

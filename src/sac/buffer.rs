@@ -51,6 +51,12 @@ impl Batch {
     }
 }
 
+/// Largest replay buffer, in transitions (SB3's default is 1e6). With the peg-in-hole sizes a
+/// transition takes 234 bytes, so this bound keeps a buffer under 2.4 GB.
+pub const MAX_TRANSITIONS: usize = 10_000_000;
+/// Largest observation or action vector a buffer stores.
+pub const MAX_VECTOR: usize = 4096;
+
 /// Fixed-capacity ring buffer; the oldest transition is overwritten when full.
 #[derive(Debug, Clone)]
 pub struct ReplayBuffer {
@@ -73,6 +79,12 @@ impl ReplayBuffer {
         if capacity == 0 || obs_size == 0 || action_size == 0 {
             return Err(Error::Invalid(format!(
                 "replay buffer needs positive capacity and sizes, got {capacity}, {obs_size}, {action_size}"
+            )));
+        }
+        // Checked before allocating: an unchecked size aborts the process instead of failing.
+        if capacity > MAX_TRANSITIONS || obs_size > MAX_VECTOR || action_size > MAX_VECTOR {
+            return Err(Error::Invalid(format!(
+                "replay buffer of {capacity} transitions of sizes ({obs_size}, {action_size}) exceeds the bounds ({MAX_TRANSITIONS} transitions, vectors of {MAX_VECTOR})"
             )));
         }
         Ok(Self {
@@ -212,6 +224,11 @@ impl ReplayBuffer {
         if capacity == 0 || o == 0 || a == 0 || n > capacity || pos >= capacity {
             return Err(bad("inconsistent sizes"));
         }
+        if capacity > MAX_TRANSITIONS || o > MAX_VECTOR || a > MAX_VECTOR {
+            return Err(bad(&format!(
+                "capacity {capacity} or sizes ({o}, {a}) beyond the bounds ({MAX_TRANSITIONS} transitions, vectors of {MAX_VECTOR})"
+            )));
+        }
         if n < capacity && pos != n {
             return Err(bad("inconsistent write position"));
         }
@@ -243,7 +260,26 @@ impl ReplayBuffer {
         }
         buf.pos = pos;
         buf.len = n;
+        if let Some(what) = buf.first_non_finite() {
+            return Err(bad(&format!("{what} is not finite")));
+        }
         Ok(buf)
+    }
+
+    /// The first stored value that is NaN or infinite, as "the reward of transition 17", or
+    /// `None`. A single one makes every critic update NaN from the batch that samples it.
+    pub fn first_non_finite(&self) -> Option<String> {
+        let (n, o, a) = (self.len, self.obs_size, self.action_size);
+        let fields: [(&str, &[f32], usize); 4] = [
+            ("the observation", &self.obs[..n * o], o),
+            ("the next observation", &self.next_obs[..n * o], o),
+            ("the action", &self.actions[..n * a], a),
+            ("the reward", &self.rewards[..n], 1),
+        ];
+        fields.into_iter().find_map(|(name, values, width)| {
+            let i = values.iter().position(|v| !v.is_finite())?;
+            Some(format!("{name} of transition {}", i / width))
+        })
     }
 
     /// A copy with another capacity, oldest transitions first (dropping the oldest if it
@@ -352,6 +388,28 @@ mod tests {
         let mut wrong = bytes.clone();
         wrong[8 + 32] = 9; // len > capacity
         assert!(ReplayBuffer::from_bytes(&wrong).is_err());
+    }
+
+    /// Issue 13, items 6 and 10: a NaN in a stored reward and a capacity field of 1e15 are
+    /// errors that say so, before anything is allocated for them.
+    #[test]
+    fn bytes_with_nan_or_a_huge_capacity_are_refused() {
+        let mut b = ReplayBuffer::new(4, 2, 1).unwrap();
+        for k in 0..3 {
+            push(&mut b, k as f32, false, false);
+        }
+        let bytes = b.to_bytes();
+        let floats_at = 8 + 40;
+        let reward_of = |i: usize| floats_at + (2 * 3 * 2 + 3 + i) * 4;
+        let mut nan = bytes.clone();
+        nan[reward_of(2)..reward_of(2) + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+        let err = ReplayBuffer::from_bytes(&nan).unwrap_err().to_string();
+        assert!(err.contains("the reward of transition 2 is not finite"), "{err}");
+        let mut huge = bytes.clone();
+        huge[8..16].copy_from_slice(&1_000_000_000_000_000u64.to_le_bytes());
+        let err = ReplayBuffer::from_bytes(&huge).unwrap_err().to_string();
+        assert!(err.contains("capacity 1000000000000000"), "{err}");
+        assert!(ReplayBuffer::new(MAX_TRANSITIONS + 1, 2, 1).is_err());
     }
 
     #[test]

@@ -80,13 +80,30 @@ impl Default for SacConfig {
     }
 }
 
+/// Upper bounds of the sizes a config may ask for, checked before anything is allocated (a
+/// size beyond them would exhaust memory or abort the process rather than fail).
+pub const MAX_BATCH_SIZE: usize = 16_384;
+pub const MAX_GRADIENT_STEPS: usize = 1_000;
+pub const MAX_LAYER_WIDTH: usize = 4_096;
+pub const MAX_HIDDEN_LAYERS: usize = 8;
+/// Largest actor + twin critics: 10M parameters, 40 MB per copy (the agent keeps about six:
+/// weights, targets, two Adam moments, gradients).
+pub const MAX_PARAMETERS: u128 = 10_000_000;
+
 impl SacConfig {
-    /// Parse a TOML string (all fields optional) and validate it; `origin` names it in errors.
+    /// Parse a TOML string (all fields optional: each has the documented default above; an
+    /// unknown key or a non-finite number is an error naming it) and validate it; `origin`
+    /// names the file in errors.
     pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self> {
-        let config: Self = toml::from_str(text).map_err(|e| Error::Config {
+        let config_err = |message: String| Error::Config {
             path: origin.to_path_buf(),
-            message: e.message().to_string(),
-        })?;
+            message,
+        };
+        let value: toml::Table = toml::from_str(text).map_err(|e| config_err(e.message().to_string()))?;
+        crate::config::check_finite(&value).map_err(config_err)?;
+        let config: Self = value
+            .try_into()
+            .map_err(|e: toml::de::Error| config_err(e.message().to_string()))?;
         config.validate().map_err(|message| Error::Config {
             path: origin.to_path_buf(),
             message,
@@ -114,8 +131,28 @@ impl SacConfig {
         self.target_entropy.unwrap_or(-(action_size as f32))
     }
 
+    /// Parameters of actor and twin critics for these sizes (the networks of `networks.rs`),
+    /// computed without building them.
+    pub fn parameter_count(&self, obs_size: usize, action_size: usize) -> u128 {
+        let dense = |i: usize, o: usize| (i as u128 + 1) * o as u128;
+        let chain = |input: usize, hidden: &[usize]| {
+            let mut n = 0;
+            let mut width = input;
+            for &h in hidden {
+                n += dense(width, h);
+                width = h;
+            }
+            (n, width)
+        };
+        let (actor, last) = chain(obs_size, &self.actor_hidden);
+        let actor = actor + 2 * dense(last, action_size);
+        let (critic, last) = chain(obs_size + action_size, &self.critic_hidden);
+        actor + 2 * (critic + dense(last, 1))
+    }
+
     /// Check ranges once, at the edge; the learner trusts a validated config.
     pub fn validate(&self) -> std::result::Result<(), String> {
+        self.validate_bounds()?;
         let positive = [
             ("actor_lr", self.actor_lr),
             ("critic_lr", self.critic_lr),
@@ -172,6 +209,37 @@ impl SacConfig {
         }
         Ok(())
     }
+
+    /// The documented upper bounds of every size.
+    fn validate_bounds(&self) -> std::result::Result<(), String> {
+        let sizes = [
+            ("buffer_size", self.buffer_size, crate::sac::buffer::MAX_TRANSITIONS),
+            ("batch_size", self.batch_size, MAX_BATCH_SIZE),
+            ("gradient_steps", self.gradient_steps, MAX_GRADIENT_STEPS),
+        ];
+        for (name, value, max) in sizes {
+            if value > max {
+                return Err(format!("{name} = {value} exceeds its upper bound {max}"));
+            }
+        }
+        for (name, layers) in [
+            ("actor_hidden", &self.actor_hidden),
+            ("critic_hidden", &self.critic_hidden),
+        ] {
+            if layers.len() > MAX_HIDDEN_LAYERS {
+                return Err(format!(
+                    "{name} has {} layers, more than {MAX_HIDDEN_LAYERS}",
+                    layers.len()
+                ));
+            }
+            if let Some(w) = layers.iter().find(|&&w| w > MAX_LAYER_WIDTH) {
+                return Err(format!(
+                    "{name} = {layers:?}: width {w} exceeds {MAX_LAYER_WIDTH}"
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -197,6 +265,15 @@ mod tests {
         assert!(SacConfig::from_toml_str("tau = 2.0", p).is_err());
         assert!(SacConfig::from_toml_str("nonsense = 1", p).is_err());
         assert!(SacConfig::from_toml_str("batch_size = \"x\"", p).is_err());
+        for (text, named) in [
+            ("actor_lr = nan", "actor_lr = nan"),
+            ("tau = inf", "tau = inf"),
+            ("batch_size = 100000000000\nbuffer_size = 100000000000", "exceeds its upper bound"),
+            ("actor_hidden = [100000000, 64]", "width 100000000 exceeds"),
+        ] {
+            let err = SacConfig::from_toml_str(text, p).unwrap_err().to_string();
+            assert!(err.contains(named), "{text}: {err}");
+        }
         let back = SacConfig::from_toml_str(&c.to_toml_string(), p).unwrap();
         assert_eq!(back, c);
     }
