@@ -3,6 +3,8 @@
 //! `train`, `eval`, `study`, `bench` and `pendulum`; every error reaches `main` as one line.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -73,6 +75,9 @@ pub struct TrainArgs {
     /// With --init: keep the checkpoint's optimizer moments.
     #[arg(long)]
     pub keep_optimizer: bool,
+    /// With --resume: continue even if --robot or --task differ from the checkpoint's.
+    #[arg(long)]
+    pub accept_changes: bool,
     /// Periodic deterministic evaluation every N steps.
     #[arg(long, default_value_t = 10_000)]
     pub eval_every: u64,
@@ -280,16 +285,11 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     let mut env = PegInHoleEnv::by_name(&args.robot, task.clone())?;
     let out = args.out.clone().unwrap_or_else(|| default_out(args));
     if let Some(init) = &args.init
-        && !init.is_file()
+        && !init.exists()
     {
         bail!("--init checkpoint {} not found", init.display());
     }
-    if !args.resume && out.exists() {
-        bail!(
-            "{} exists: pass --resume to continue it, or choose another --out",
-            out.display()
-        );
-    }
+    // Whether `out` exists is checked under the run's lock, by the training itself.
     let mut opts = TrainOptions::new(args.steps, args.seed);
     opts.out = Some(out.clone());
     opts.eval_every = args.eval_every;
@@ -303,9 +303,8 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     opts.env_name = args.robot.clone();
     opts.task_config = toml::to_string(&task).context("serialize task config")?;
     opts.progress = !args.quiet;
-    if !(args.demo_noise.is_finite() && args.demo_noise >= 0.0) {
-        bail!("--demo-noise must be a finite number ≥ 0");
-    }
+    opts.accept_changes = args.accept_changes;
+    opts.stop = Some(stop_on_signals()?);
     opts.demo_episodes = args.demos;
     opts.demo_noise = args.demo_noise;
     let mut script = ScriptedPolicy::new(
@@ -315,7 +314,8 @@ fn run_train(args: &TrainArgs) -> Result<()> {
             Demonstrator::Moment => ScriptParams::moment(),
         },
     );
-    let summary = train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))?;
+    let summary = train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))
+        .map_err(with_resume_command)?;
     let e = &summary.final_eval;
     println!(
         "trained {} for {} steps ({} this run, {:.0} steps/s): eval success {:.1}% over {} starts, mean steps {:.1}; checkpoint {}",
@@ -329,6 +329,58 @@ fn run_train(args: &TrainArgs) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// SIGINT and SIGTERM set the returned flag (the training finishes its step, writes a
+/// complete checkpoint set and stops); a second one ends the process at once, which leaves
+/// the set on disk consistent too (every file of it is replaced by a rename).
+fn stop_on_signals() -> Result<Arc<AtomicUsize>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let which = Arc::new(AtomicUsize::new(0));
+    let armed = Arc::new(AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        // Registered first, so it sees `armed` as the previous signal left it.
+        signal_hook::flag::register_conditional_shutdown(signal, 128 + signal, Arc::clone(&armed))?;
+        signal_hook::flag::register_usize(signal, Arc::clone(&which), signal as usize)?;
+        signal_hook::flag::register(signal, Arc::clone(&armed))?;
+    }
+    Ok(which)
+}
+
+/// An interrupted run says how to continue: this very command line with `--resume`.
+fn with_resume_command(err: pegrl::Error) -> pegrl::Error {
+    match err {
+        pegrl::Error::Interrupted {
+            signal,
+            signal_name,
+            step,
+            saved,
+            resume,
+        } if !resume.is_empty() && saved.contains("complete") => {
+            let mut words: Vec<String> = std::env::args().collect();
+            if !words.iter().any(|w| w == "--resume") {
+                words.push("--resume".into());
+            }
+            let quoted: Vec<String> = words.iter().map(|w| shell_word(w)).collect();
+            pegrl::Error::Interrupted {
+                signal,
+                signal_name,
+                step,
+                saved,
+                resume: format!("continue with: {}", quoted.join(" ")),
+            }
+        }
+        other => other,
+    }
+}
+
+fn shell_word(w: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "-_./=:+,@%".contains(c);
+    if !w.is_empty() && w.chars().all(plain) {
+        w.to_string()
+    } else {
+        format!("'{}'", w.replace('\'', "'\\''"))
+    }
 }
 
 pub fn print_report(title: &str, r: &EvalReport) {
@@ -381,6 +433,20 @@ fn run_trace(args: &TraceArgs) -> Result<()> {
     Ok(())
 }
 
+/// Every count of `bench` must be at least 1 (a median of nothing is no figure).
+fn bench_counts(a: &BenchArgs) -> pegrl::Result<()> {
+    for (flag, n) in [
+        ("--gradient-steps", a.gradient_steps as u64),
+        ("--env-steps", a.env_steps as u64),
+        ("--train-steps", a.train_steps),
+    ] {
+        if n == 0 {
+            return Err(pegrl::Error::Invalid(format!("{flag} 0: must be at least 1")));
+        }
+    }
+    Ok(())
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Train(a) => run_train(&a),
@@ -403,7 +469,8 @@ pub fn run(cli: Cli) -> Result<()> {
         })
         .map(|_| ())
         .map_err(Into::into),
-        Command::Bench(a) => bench::run_bench(a.gradient_steps, a.env_steps, a.train_steps)
+        Command::Bench(a) => bench_counts(&a)
+            .and_then(|()| bench::run_bench(a.gradient_steps, a.env_steps, a.train_steps))
             .map(|_| ())
             .map_err(Into::into),
         Command::Trace(a) => run_trace(&a),

@@ -159,6 +159,12 @@ impl RobotProfile {
     fn validate(&self, path: &Path) -> Result<()> {
         let n = self.joints.len();
         check(n > 0, path, || "joints must not be empty".into())?;
+        for (what, names) in [("joints", &self.joints), ("actuators", &self.actuators)] {
+            let dup = names.iter().enumerate().find(|(i, x)| names[..*i].contains(x));
+            check(dup.is_none(), path, || {
+                format!("{what} lists '{}' twice", dup.map_or("", |d| d.1))
+            })?;
+        }
         check(self.actuators.len() == n, path, || {
             format!("{} actuators for {n} joints", self.actuators.len())
         })?;

@@ -1,5 +1,8 @@
 //! pegrl's one integration-test binary (`autotests = false`); one module per concern.
 
+mod bad_input;
+mod cli_support;
+mod crash;
 mod sac_agent;
 mod sac_checkpoint;
 mod sac_train;

@@ -6,6 +6,7 @@ pub mod controller;
 pub mod env;
 pub mod ik;
 pub mod kinematics;
+pub mod mjlog;
 pub mod physics;
 pub mod scene;
 pub mod scripted;

@@ -65,15 +65,21 @@ impl Physics {
     /// Load the arm of `profile` into the scene of `task`.
     pub fn new(profile: &RobotProfile, task: &TaskConfig) -> Result<Self> {
         check_mujoco_version()?;
+        crate::sim::mjlog::install();
         let path = &profile.model;
         let robot_xml = std::fs::read_to_string(path).map_err(|source| Error::Io {
             path: path.clone(),
             source,
         })?;
         let xml = scene::compose(&robot_xml, profile, task)?;
+        // All of MuJoCo's message on one line (its element and line number come last); the
+        // scene is composed from the arm's MJCF and the task, so both are named.
         let model = MjModel::from_xml_string(&xml).map_err(|e| Error::Model {
             path: path.clone(),
-            message: e.to_string().lines().next().unwrap_or("").to_string(),
+            message: format!(
+                "with the task's scene: {}",
+                e.to_string().split_whitespace().collect::<Vec<_>>().join(" ")
+            ),
         })?;
         let model = Box::new(model);
 

@@ -171,6 +171,13 @@ fn scene_xml(task: &TaskConfig, hole: [f64; 3]) -> String {
 /// The full MJCF of `profile`'s arm in the task scene.
 pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Result<String> {
     let err = |m: String| model_error(profile, m);
+    // Checked first: a cut-off file would otherwise be reported by whatever the search
+    // below misses first (e.g. the flange site), which misleads.
+    if !robot_xml.trim_end().ends_with("</mujoco>") {
+        return Err(err(
+            "truncated or not MJCF: the file does not end with </mujoco>".into(),
+        ));
+    }
     let mut xml = robot_xml.to_string();
 
     // 1. The peg, right after the flange site (which sits at its body's origin).

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod dynamics;
 pub mod eval;
 pub mod plots;
+pub mod run_files;
 pub mod scenarios;
 pub mod trace;
 pub mod train;

@@ -87,7 +87,8 @@ pub fn scenarios() -> Vec<Scenario> {
 
 /// Load a checkpoint for acting on the peg-in-hole task (sizes checked before loading).
 pub fn load_agent(path: &Path) -> Result<SacAgent<Backend>> {
-    if !path.is_file() {
+    // A folder or FIFO exists: the loader names what it is.
+    if !path.exists() {
         return Err(Error::Checkpoint {
             path: path.to_path_buf(),
             message: "not found".into(),
@@ -360,7 +361,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<Vec<StudyRow>> {
     }
     println!("{s}");
     let path = opts.out.join("arms.md");
-    std::fs::write(&path, &s).map_err(|source| Error::Io {
+    std::fs::write(&path, &s).map_err(|source| Error::Write {
         path: path.clone(),
         source,
     })?;
@@ -371,7 +372,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<Vec<StudyRow>> {
 pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result<()> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| Error::Io { path, source }
+        move |source| Error::Write { path, source }
     };
     std::fs::create_dir_all(out).map_err(io(out))?;
     let table = markdown_table(rows);

@@ -70,7 +70,7 @@ pub fn trace_episode(
 }
 
 pub fn write_trace(path: &Path, csv: &str) -> Result<()> {
-    std::fs::write(path, csv).map_err(|source| Error::Io {
+    std::fs::write(path, csv).map_err(|source| Error::Write {
         path: path.to_path_buf(),
         source,
     })

@@ -1,15 +1,24 @@
 //! The training loop: SAC on any [`Environment`] with random warm-up, periodic deterministic
-//! evaluation, a CSV log, periodic atomic checkpoints, fine-tuning from a checkpoint and resume.
+//! evaluation, a CSV log, periodic checkpoint sets, fine-tuning from a checkpoint and resume.
 //!
 //! Follows SB3 `common/off_policy_algorithm.py` (`collect_rollouts`, `_store_transition`):
 //! one env step, store `(s, a, r, s', terminated, truncated)`, then `gradient_steps` updates once
 //! past `learning_starts`. Evaluation uses the same environment, so it runs at the next episode
 //! boundary after it falls due, never in the middle of a training episode.
+//!
+//! Nothing corrupts a run (issue 13): it holds the lock on its `--out` for its whole life, its
+//! files are written as one consistent set (`run_files.rs`), a resume refuses another robot or
+//! task, a missing or foreign part, every loss is checked after every update and every
+//! parameter before every checkpoint (a NaN stops the run at that step, the last good set
+//! kept), and a stop flag (set by SIGINT/SIGTERM in the CLI) ends the run after the current
+//! step with a complete set.
 
 use std::collections::VecDeque;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -19,9 +28,11 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use super::eval::{Deterministic, EvalReport, evaluate, validate};
+use super::run_files::{RunFiles, SetState};
+use crate::durable::RunLock;
 use crate::env::{Environment, Outcome, Policy};
 use crate::error::{Error, Result};
-use crate::sac::checkpoint::CheckpointInfo;
+use crate::sac::checkpoint::{CheckpointInfo, CheckpointMeta, read_meta};
 use crate::sac::{
     Backend, Batch, LoadOptions, ReplayBuffer, SacAgent, SacConfig, Transition, UpdateStats,
 };
@@ -30,6 +41,12 @@ use crate::sac::{
 /// episodes (≈ 5k transitions) with action noise of std 0.1.
 pub const DEMO_EPISODES: usize = 50;
 pub const DEMO_NOISE: f32 = 0.1;
+/// Upper bound of `--demos` (each episode reserves 1000 transitions, 234 kB on the arms).
+pub const MAX_DEMO_EPISODES: usize = 1_000;
+/// Upper bound of `--demo-noise`, in action units (actions are clipped to [−1, 1]).
+pub const MAX_DEMO_NOISE: f32 = 1.0;
+/// Transitions reserved per demonstration episode (the arms' episodes end by 200).
+const DEMO_EPISODE_CAPACITY: usize = 1000;
 
 /// Options of one training run.
 #[derive(Debug, Clone)]
@@ -75,6 +92,12 @@ pub struct TrainOptions {
     /// entropy coefficient frozen). For fine-tuning: the other robot's critic is fitted to the
     /// new robot before it steers the actor (and filters the demonstrations to clone).
     pub critic_only_until: u64,
+    /// With `resume`: continue even if `env_name` or `task_config` differ from the
+    /// checkpoint's (otherwise refused, naming the stored values).
+    pub accept_changes: bool,
+    /// Set to a signal number (SIGINT, SIGTERM) to stop after the current step with a
+    /// complete checkpoint set; the run then returns [`Error::Interrupted`].
+    pub stop: Option<Arc<AtomicUsize>>,
 }
 
 /// Seed of the first validation start (`validate`); far from any training seed's stream.
@@ -121,13 +144,15 @@ impl TrainOptions {
             demo_noise: 0.0,
             keep_best: false,
             critic_only_until: 0,
+            accept_changes: false,
+            stop: None,
         }
     }
 
-    fn log_path(&self) -> Option<PathBuf> {
-        self.log
-            .clone()
-            .or_else(|| self.out.as_ref().map(|p| p.with_extension("csv")))
+    /// The signal that asked the run to stop, if any.
+    fn stop_signal(&self) -> Option<i32> {
+        let signal = self.stop.as_ref()?.load(Ordering::SeqCst);
+        (signal != 0).then_some(signal as i32)
     }
 }
 
@@ -147,15 +172,18 @@ pub struct TrainSummary {
 }
 
 const CSV_HEADER: &str = "kind,step,episode,episode_return,episode_length,success,outcome,critic_loss,actor_loss,alpha,steps_per_s,eval_success_pct,eval_mean_steps,eval_mean_return";
+const CSV_COLUMNS: usize = 14;
 
+/// The run's CSV log; knows its length, which a checkpoint records.
 struct CsvLog {
     path: PathBuf,
     file: BufWriter<File>,
+    bytes: u64,
 }
 
 impl CsvLog {
     fn open(path: &Path, append: bool) -> Result<Self> {
-        let io = |source| Error::Io {
+        let io = |source| Error::Write {
             path: path.to_path_buf(),
             source,
         };
@@ -164,7 +192,6 @@ impl CsvLog {
         {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
-        let existed = append && path.exists();
         let file = if append {
             OpenOptions::new()
                 .create(true)
@@ -174,22 +201,48 @@ impl CsvLog {
         } else {
             File::create(path).map_err(io)?
         };
+        let bytes = file.metadata().map_err(io)?.len();
         let mut log = Self {
             path: path.to_path_buf(),
             file: BufWriter::new(file),
+            bytes,
         };
-        if !existed {
+        if bytes == 0 {
             log.line(CSV_HEADER)?;
         }
         Ok(log)
     }
+
     fn line(&mut self, s: &str) -> Result<()> {
+        self.bytes += s.len() as u64 + 1;
         writeln!(self.file, "{s}")
             .and_then(|_| self.file.flush())
-            .map_err(|source| Error::Io {
+            .map_err(|source| Error::Write {
                 path: self.path.clone(),
                 source,
             })
+    }
+
+    /// A row with `kind`, `step`, `episode` and free text in the `outcome` column.
+    fn note(&mut self, kind: &str, step: u64, episode: u64, text: &str) -> Result<()> {
+        let text: String = text
+            .chars()
+            .map(|c| if c == ',' || c.is_control() { ' ' } else { c })
+            .collect();
+        let empty = ",".repeat(CSV_COLUMNS - 7);
+        self.line(&format!("{kind},{step},{episode},,,,{text}{empty}"))
+    }
+
+    /// fsync, so the length a checkpoint records is on disk before the checkpoint is.
+    fn sync(&mut self) -> Result<u64> {
+        self.file
+            .flush()
+            .and_then(|_| self.file.get_ref().sync_data())
+            .map_err(|source| Error::Write {
+                path: self.path.clone(),
+                source,
+            })?;
+        Ok(self.bytes)
     }
 }
 
@@ -226,8 +279,25 @@ pub fn train_with_demonstrator(
     opts: &TrainOptions,
     demonstrator: Option<&mut dyn Policy>,
 ) -> Result<TrainSummary> {
+    check_options(env, config, opts)?;
+    let files = match &opts.out {
+        Some(out) => Some(RunFiles::new(out, opts.log.clone())?),
+        None => None,
+    };
+    // Held until this function returns, whatever the outcome.
+    let _lock = match &files {
+        Some(f) => Some(prepare_files(f, opts)?),
+        None => None,
+    };
+    let mut run = Run::open(env, config, opts, files)?;
+    run.demonstrate(env, demonstrator)?;
+    run.learn(env)?;
+    run.finish(env)
+}
+
+/// Options checked before anything is opened: each error names the flag it comes from.
+fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions) -> Result<()> {
     config.validate().map_err(Error::Invalid)?;
-    let (obs_size, act_size) = (env.observation_size(), env.action_size());
     if opts.eval_episodes == 0 || opts.eval_episodes > env.eval_starts() {
         return Err(Error::Invalid(format!(
             "eval_episodes {} must be in 1..={} (the environment's fixed starts)",
@@ -248,6 +318,143 @@ pub fn train_with_demonstrator(
     if opts.resume && opts.init.is_some() {
         return Err(Error::Invalid("resume and init cannot be combined".into()));
     }
+    if opts.resume && opts.out.is_none() {
+        return Err(Error::Invalid("resume needs the checkpoint path (out)".into()));
+    }
+    if opts.keep_optimizer && opts.init.is_none() {
+        return Err(Error::Invalid(
+            "--keep-optimizer keeps the optimizer of --init's checkpoint; it needs --init".into(),
+        ));
+    }
+    if opts.demo_episodes > MAX_DEMO_EPISODES {
+        return Err(Error::Invalid(format!(
+            "--demos {} exceeds its upper bound {MAX_DEMO_EPISODES}",
+            opts.demo_episodes
+        )));
+    }
+    if !(0.0..=MAX_DEMO_NOISE).contains(&opts.demo_noise) {
+        return Err(Error::Invalid(format!(
+            "--demo-noise {} must be in [0, {MAX_DEMO_NOISE}] (action units)",
+            opts.demo_noise
+        )));
+    }
+    Ok(())
+}
+
+/// Lock the run, remove what killed processes left, and check that `out` exists exactly when
+/// resuming (after the lock: checked before it, two runs could both see no file).
+fn prepare_files(files: &RunFiles, opts: &TrainOptions) -> Result<RunLock> {
+    let lock = files.lock()?;
+    files.remove_stale_partials()?;
+    let exists = files.out.exists();
+    if opts.resume && !exists {
+        return Err(Error::Invalid(format!(
+            "nothing to resume: {} does not exist",
+            files.out.display()
+        )));
+    }
+    if !opts.resume && exists {
+        return Err(Error::Invalid(format!(
+            "{} exists: pass --resume to continue it, or choose another --out",
+            files.out.display()
+        )));
+    }
+    if !opts.resume {
+        files.remove_orphans()?;
+    }
+    Ok(lock)
+}
+
+/// A resumed run must continue on the robot and task its checkpoint was trained on.
+fn check_same_run(meta: &CheckpointMeta, opts: &TrainOptions, out: &Path) -> Result<()> {
+    if opts.accept_changes {
+        return Ok(());
+    }
+    let hint = "pass --accept-changes to continue it anyway";
+    if meta.env_name != opts.env_name {
+        return Err(Error::Invalid(format!(
+            "cannot resume: {} was trained on '{}', not '{}' ({hint})",
+            out.display(),
+            meta.env_name,
+            opts.env_name
+        )));
+    }
+    if let Some(diff) = first_difference(&meta.task_config, &opts.task_config) {
+        return Err(Error::Invalid(format!(
+            "cannot resume: the task differs from the one {} was trained with: {diff} ({hint})",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The first key at which two TOML documents differ, as "physics.substeps: 10 stored, 20
+/// given"; `None` when equal. Texts that are not TOML are compared as text.
+fn first_difference(stored: &str, given: &str) -> Option<String> {
+    fn walk(key: &str, a: Option<&toml::Value>, b: Option<&toml::Value>) -> Option<String> {
+        let show = |v: Option<&toml::Value>| v.map_or("absent".into(), |v| v.to_string());
+        match (a, b) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                keys.into_iter().find_map(|k| {
+                    let path = if key.is_empty() { k.clone() } else { format!("{key}.{k}") };
+                    walk(&path, x.get(k), y.get(k))
+                })
+            }
+            (a, b) if a == b => None,
+            (a, b) => Some(format!("{key}: {} stored, {} given", show(a), show(b))),
+        }
+    }
+    if stored == given {
+        return None;
+    }
+    match (stored.parse::<toml::Table>(), given.parse::<toml::Table>()) {
+        (Ok(a), Ok(b)) => walk("", Some(&a.into()), Some(&b.into())),
+        _ => Some("the stored task text differs".into()),
+    }
+}
+
+/// The state of one training run between its steps.
+struct Run<'a> {
+    opts: &'a TrainOptions,
+    files: Option<RunFiles>,
+    agent: SacAgent<Backend>,
+    cfg: SacConfig,
+    rng: StdRng,
+    start_step: u64,
+    /// From scratch: random actions for `learning_starts` steps after the demonstrations.
+    warmup: bool,
+    run_steps: u64,
+    buffer: ReplayBuffer,
+    demos: ReplayBuffer,
+    demo_rows: usize,
+    demo_steps: u64,
+    log: Option<CsvLog>,
+    bar: ProgressBar,
+    started: Instant,
+    batch: Batch,
+    last: Option<UpdateStats>,
+    recent: VecDeque<(f64, bool)>,
+    evaluations: Vec<(u64, EvalReport)>,
+    eval_due: bool,
+    episodes: u64,
+    random_action: Vec<f32>,
+    best: Option<BestRecord>,
+    set_state: SetState,
+    /// Env step of the newest complete checkpoint set on disk.
+    last_saved: Option<u64>,
+}
+
+/// The agent a run starts from, its step count, and (resume) its checkpoint's metadata.
+struct Start {
+    agent: SacAgent<Backend>,
+    step: u64,
+    warmup: bool,
+    meta: Option<CheckpointMeta>,
+}
+
+fn load_start(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions) -> Result<Start> {
+    let (obs_size, act_size) = (env.observation_size(), env.action_size());
     let device = Default::default();
     let load = |path: &Path, keep: bool| {
         SacAgent::<Backend>::load(
@@ -261,61 +468,28 @@ pub fn train_with_demonstrator(
             },
         )
     };
-    let (mut agent, start_step, warmup) = if opts.resume {
-        let out = opts
-            .out
-            .as_ref()
-            .ok_or_else(|| Error::Invalid("resume needs the checkpoint path (out)".into()))?;
-        let (mut agent, meta) = load(out, true)?;
-        agent.set_learning_config(merge_sizes(config, &meta.sac))?;
-        (agent, meta.env_steps, false)
-    } else if let Some(init) = &opts.init {
-        let (mut agent, _meta) = load(init, opts.keep_optimizer)?;
-        agent.set_learning_config(merge_sizes(config, agent.config()))?;
-        (agent, 0, false)
-    } else {
-        (
-            SacAgent::<Backend>::new(config.clone(), obs_size, act_size, opts.seed, &device)?,
-            0,
-            true,
-        )
-    };
-    let cfg = agent.config().clone();
-    // Reseed from seed and step so a resumed run does not replay the first run's noise.
-    let mut rng =
-        StdRng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9).wrapping_add(start_step));
-    agent.reseed(opts.seed.wrapping_add(start_step).wrapping_add(1));
-
-    let run_steps = opts.steps.saturating_sub(start_step);
-    let capacity = cfg
-        .buffer_size
-        .min(opts.steps.max(1) as usize)
-        .max(cfg.batch_size);
-    let buffer_file = opts.out.as_ref().map(|p| p.with_extension("buffer"));
-    let demos_file = opts.out.as_ref().map(|p| p.with_extension("demos"));
-    let mut buffer = match (&buffer_file, opts.resume) {
-        (Some(path), true) if path.is_file() => {
-            load_buffer(path, obs_size, act_size)?.resized(capacity)?
+    match (&opts.out, opts.resume, &opts.init) {
+        (Some(out), true, _) => {
+            check_same_run(&read_meta(out)?, opts, out)?;
+            let (mut agent, meta) = load(out, true)?;
+            agent.set_learning_config(merge_sizes(config, &meta.sac))?;
+            let step = meta.env_steps;
+            Ok(Start { agent, step, warmup: false, meta: Some(meta) })
         }
-        _ => ReplayBuffer::new(capacity, obs_size, act_size)?,
-    };
-    // Demonstrations live apart so that they are never overwritten and can be cloned.
-    let demo_capacity = (opts.demo_episodes * 1000).max(1);
-    let mut demos = match (&demos_file, opts.resume) {
-        (Some(path), true) if path.is_file() => load_buffer(path, obs_size, act_size)?,
-        _ => ReplayBuffer::new(demo_capacity, obs_size, act_size)?,
-    };
-    let demo_rows = (cfg.demo_fraction * cfg.batch_size as f32).round() as usize;
-    let mut log = match opts.log_path() {
-        Some(p) => Some(CsvLog::open(&p, opts.resume)?),
-        None => None,
-    };
-    let info = |steps: u64| CheckpointInfo {
-        env_name: opts.env_name.clone(),
-        env_steps: steps,
-        task_config: opts.task_config.clone(),
-    };
+        (_, _, Some(init)) => {
+            let (mut agent, _meta) = load(init, opts.keep_optimizer)?;
+            agent.set_learning_config(merge_sizes(config, agent.config()))?;
+            Ok(Start { agent, step: 0, warmup: false, meta: None })
+        }
+        _ => {
+            let agent =
+                SacAgent::<Backend>::new(config.clone(), obs_size, act_size, opts.seed, &device)?;
+            Ok(Start { agent, step: 0, warmup: true, meta: None })
+        }
+    }
+}
 
+fn progress_bar(opts: &TrainOptions, start_step: u64) -> ProgressBar {
     let bar = if opts.progress {
         ProgressBar::new(opts.steps)
     } else {
@@ -326,252 +500,471 @@ pub fn train_with_demonstrator(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_position(start_step);
+    bar
+}
 
-    let started = Instant::now();
-    let mut batch = Batch::default();
-    let mut last: Option<UpdateStats> = None;
-    let mut recent: VecDeque<(f64, bool)> = VecDeque::new();
-    let mut evaluations = Vec::new();
-    let mut eval_due = false;
-    let mut episodes = 0u64;
-    let mut random_action = vec![0.0f32; act_size];
+impl<'a> Run<'a> {
+    fn open(
+        env: &dyn Environment,
+        config: &SacConfig,
+        opts: &'a TrainOptions,
+        files: Option<RunFiles>,
+    ) -> Result<Self> {
+        let sizes = (env.observation_size(), env.action_size());
+        let Start { mut agent, step: start_step, warmup, meta } = load_start(env, config, opts)?;
+        let cfg = agent.config().clone();
+        // Reseed from seed and step so a resumed run does not replay the first run's noise.
+        let rng =
+            StdRng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9).wrapping_add(start_step));
+        agent.reseed(opts.seed.wrapping_add(start_step).wrapping_add(1));
+        let capacity = cfg.buffer_size.min(opts.steps.max(1) as usize).max(cfg.batch_size);
+        let restored = match (&files, &meta) {
+            (Some(f), Some(meta)) => Some(f.restore(meta, sizes)?),
+            _ => None,
+        };
+        let (buffer, demos, set_state) = match restored {
+            Some(r) => (r.buffer.resized(capacity)?, r.demos, r.state),
+            None => (ReplayBuffer::new(capacity, sizes.0, sizes.1)?, None, SetState::default()),
+        };
+        // Demonstrations live apart so that they are never overwritten and can be cloned.
+        let demos = match demos {
+            Some(d) => d,
+            None => ReplayBuffer::new(
+                (opts.demo_episodes * DEMO_EPISODE_CAPACITY).max(1),
+                sizes.0,
+                sizes.1,
+            )?,
+        };
+        let log = match &files {
+            Some(f) => Some(CsvLog::open(&f.log, opts.resume)?),
+            None => opts.log.as_deref().map(|p| CsvLog::open(p, opts.resume)).transpose()?,
+        };
+        let best = match &files {
+            Some(f) if opts.resume && f.best_json.is_file() => Some(read_best(&f.best_json)?),
+            _ => None,
+        };
+        Ok(Self {
+            demo_rows: (cfg.demo_fraction * cfg.batch_size as f32).round() as usize,
+            run_steps: opts.steps.saturating_sub(start_step),
+            bar: progress_bar(opts, start_step),
+            last_saved: meta.map(|m| m.env_steps),
+            random_action: vec![0.0f32; sizes.1],
+            opts,
+            files,
+            agent,
+            cfg,
+            rng,
+            start_step,
+            warmup,
+            buffer,
+            demos,
+            demo_steps: 0,
+            log,
+            started: Instant::now(),
+            batch: Batch::default(),
+            last: None,
+            recent: VecDeque::new(),
+            evaluations: Vec::new(),
+            eval_due: false,
+            episodes: 0,
+            best,
+            set_state,
+        })
+    }
 
-    let mut demo_steps = 0u64;
-    if let (false, Some(demo)) = (opts.resume, demonstrator) {
-        let noise = Normal::new(0.0f32, opts.demo_noise.max(0.0))
+    fn info(&self, steps: u64) -> CheckpointInfo {
+        CheckpointInfo {
+            env_name: self.opts.env_name.clone(),
+            env_steps: steps,
+            task_config: self.opts.task_config.clone(),
+        }
+    }
+
+    /// Not on resume: the demonstrator's episodes into their own buffer. A stop signal here
+    /// saves nothing (learning has not begun; the run is started again from scratch).
+    fn demonstrate(
+        &mut self,
+        env: &mut dyn Environment,
+        demonstrator: Option<&mut dyn Policy>,
+    ) -> Result<()> {
+        let Some(demo) = demonstrator.filter(|_| !self.opts.resume) else {
+            return Ok(());
+        };
+        let noise = Normal::new(0.0f32, self.opts.demo_noise.max(0.0))
             .map_err(|e| Error::Invalid(format!("demo noise: {e}")))?;
-        for _ in 0..opts.demo_episodes {
-            if demo_steps >= run_steps {
+        for _ in 0..self.opts.demo_episodes {
+            if self.demo_steps >= self.run_steps {
                 break;
             }
-            demo.begin_episode();
-            let mut obs = env.reset(&mut rng)?;
-            let (mut ret, mut len) = (0.0f64, 0u64);
-            loop {
-                let mut action = demo.act(&obs);
-                for x in action.iter_mut() {
-                    *x = (*x + noise.sample(&mut rng)).clamp(-1.0, 1.0);
+            self.demo_episode(env, demo, &noise)?;
+        }
+        self.bar.set_position(self.start_step + self.demo_steps);
+        Ok(())
+    }
+
+    fn demo_episode(
+        &mut self,
+        env: &mut dyn Environment,
+        demo: &mut dyn Policy,
+        noise: &Normal<f32>,
+    ) -> Result<()> {
+        demo.begin_episode();
+        let mut obs = env.reset(&mut self.rng)?;
+        let (mut ret, mut len) = (0.0f64, 0u64);
+        loop {
+            if let Some(signal) = self.opts.stop_signal() {
+                return Err(self.interrupted(signal, self.start_step + self.demo_steps, None));
+            }
+            let mut action = demo.act(&obs);
+            for x in action.iter_mut() {
+                *x = (*x + noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
+            }
+            let s = env.step(&action);
+            let step = self.start_step + self.demo_steps + 1;
+            check_finite_step(&obs, &s, step)?;
+            self.demos.push(Transition {
+                obs: &obs,
+                action: &action,
+                reward: s.reward,
+                next_obs: &s.observation,
+                terminated: s.terminated,
+                truncated: s.truncated,
+            });
+            ret += s.reward as f64;
+            len += 1;
+            self.demo_steps += 1;
+            if s.done() {
+                self.episodes += 1;
+                if let Some(log) = self.log.as_mut() {
+                    log.line(&format!(
+                        "demo,{step},{},{ret:.4},{len},{},{},,,,,,,",
+                        self.episodes,
+                        (s.outcome == Some(Outcome::Success)) as u8,
+                        outcome_name(s.outcome)
+                    ))?;
                 }
-                let s = env.step(&action);
-                demos.push(Transition {
-                    obs: &obs,
-                    action: &action,
-                    reward: s.reward,
-                    next_obs: &s.observation,
-                    terminated: s.terminated,
-                    truncated: s.truncated,
-                });
-                ret += s.reward as f64;
-                len += 1;
-                demo_steps += 1;
-                if s.done() {
-                    episodes += 1;
-                    if let Some(log) = log.as_mut() {
-                        log.line(&format!(
-                            "demo,{},{episodes},{ret:.4},{len},{},{},,,,,,,",
-                            start_step + demo_steps,
-                            (s.outcome == Some(Outcome::Success)) as u8,
-                            outcome_name(s.outcome)
-                        ))?;
-                    }
-                    break;
-                }
-                if demo_steps >= run_steps {
-                    break;
-                }
-                obs = s.observation;
+                return Ok(());
+            }
+            if self.demo_steps >= self.run_steps {
+                return Ok(());
+            }
+            obs = s.observation;
+        }
+    }
+
+    /// The env steps after the demonstrations, up to `opts.steps`.
+    fn learn(&mut self, env: &mut dyn Environment) -> Result<()> {
+        // `learning_starts` random steps follow the demonstrations, so the critic also sees
+        // what bad actions lead to.
+        let first_step = self.start_step + self.demo_steps + 1;
+        let mut episode = Episode {
+            obs: env.reset(&mut self.rng)?,
+            ret: 0.0,
+            len: 0,
+        };
+        for step in first_step..=self.opts.steps {
+            self.step(env, step, &mut episode)?;
+            if let Some(signal) = self.opts.stop_signal() {
+                self.save_set(step)?;
+                return Err(self.interrupted(signal, step, self.files.as_ref()));
             }
         }
-        bar.set_position(start_step + demo_steps);
+        Ok(())
     }
-    // `learning_starts` random steps follow the demonstrations, so the critic also sees
-    // what bad actions lead to.
-    let first_step = start_step + demo_steps + 1;
 
-    let mut best = match &opts.out {
-        Some(out) if opts.resume && best_json_path(out).is_file() => Some(read_best(out)?),
-        _ => None,
-    };
-    let mut obs = env.reset(&mut rng)?;
-    let (mut ep_return, mut ep_len) = (0.0f64, 0u64);
-
-    for step in first_step..=opts.steps {
-        let action = if warmup && step <= start_step + demo_steps + cfg.learning_starts {
-            for x in random_action.iter_mut() {
-                *x = rng.gen_range(-1.0..=1.0);
+    fn step(&mut self, env: &mut dyn Environment, step: u64, ep: &mut Episode) -> Result<()> {
+        let random_until = self.start_step + self.demo_steps + self.cfg.learning_starts;
+        let action = if self.warmup && step <= random_until {
+            for x in self.random_action.iter_mut() {
+                *x = self.rng.gen_range(-1.0..=1.0);
             }
-            random_action.clone()
+            self.random_action.clone()
         } else {
-            agent.act(&obs, false)
+            self.agent.act(&ep.obs, false)
         };
         let s = env.step(&action);
-        buffer.push(Transition {
-            obs: &obs,
+        check_finite_step(&ep.obs, &s, step)?;
+        self.buffer.push(Transition {
+            obs: &ep.obs,
             action: &action,
             reward: s.reward,
             next_obs: &s.observation,
             terminated: s.terminated,
             truncated: s.truncated,
         });
-        ep_return += s.reward as f64;
-        ep_len += 1;
+        ep.ret += s.reward as f64;
+        ep.len += 1;
 
         // From scratch: learn after `learning_starts` (SB3: `num_timesteps > learning_starts`).
         // From a checkpoint: as soon as the fresh buffer holds one batch.
-        let ready = if warmup {
-            step > start_step + demo_steps + cfg.learning_starts
+        let ready = if self.warmup {
+            step > random_until
         } else {
-            buffer.len() >= cfg.batch_size
+            self.buffer.len() >= self.cfg.batch_size
         };
         if ready {
-            for _ in 0..cfg.gradient_steps {
-                if demos.is_empty() {
-                    buffer.sample_into(cfg.batch_size, &mut rng, &mut batch);
-                } else {
-                    buffer.sample_mixed_into(
-                        &demos,
-                        demo_rows,
-                        cfg.batch_size,
-                        &mut rng,
-                        &mut batch,
-                    );
-                }
-                last = Some(if step <= opts.critic_only_until {
-                    agent.update_critic(&batch)
-                } else {
-                    agent.update(&batch)
-                });
-            }
+            self.update(step)?;
         }
-        if opts.eval_every > 0 && step % opts.eval_every == 0 {
-            eval_due = true;
+        if self.opts.eval_every > 0 && step % self.opts.eval_every == 0 {
+            self.eval_due = true;
         }
-
         if s.done() {
-            episodes += 1;
-            let success = s.outcome == Some(Outcome::Success);
-            recent.push_back((ep_return, success));
-            if recent.len() > 100 {
-                recent.pop_front();
-            }
-            let sps = (step - start_step) as f64 / started.elapsed().as_secs_f64().max(1e-9);
-            if let Some(log) = log.as_mut() {
-                let (c, a, al) = last.map_or((f32::NAN, f32::NAN, agent.alpha()), |u| {
-                    (u.critic_loss, u.actor_loss, u.alpha)
-                });
-                log.line(&format!(
-                    "episode,{step},{episodes},{ep_return:.4},{ep_len},{},{},{c:.6},{a:.6},{al:.6},{sps:.1},,,",
-                    success as u8,
-                    outcome_name(s.outcome)
-                ))?;
-            }
-            let n = recent.len() as f64;
-            let mean_ret = recent.iter().map(|r| r.0).sum::<f64>() / n;
-            let succ = 100.0 * recent.iter().filter(|r| r.1).count() as f64 / n;
-            bar.set_message(format!(
-                "success {succ:.0}% return {mean_ret:.1} α {:.3}",
-                agent.alpha()
-            ));
-            if eval_due {
-                eval_due = false;
-                let report = evaluate(env, &mut Deterministic(&mut agent), opts.eval_episodes)?;
-                log_eval(log.as_mut(), "eval", step, episodes, &report, sps)?;
-                evaluations.push((step, report));
-                if let (true, Some(out)) = (opts.keep_best, &opts.out) {
-                    let v = validate(
-                        env,
-                        &mut Deterministic(&mut agent),
-                        opts.eval_episodes,
-                        VALIDATION_SEED,
-                    )?;
-                    log_eval(log.as_mut(), "valid", step, episodes, &v, sps)?;
-                    keep_if_best(&mut best, &v, &agent, out, &info(step))?;
-                }
-            }
-            obs = env.reset(&mut rng)?;
-            ep_return = 0.0;
-            ep_len = 0;
+            self.end_episode(env, step, &s, ep)?;
+            ep.obs = env.reset(&mut self.rng)?;
+            ep.ret = 0.0;
+            ep.len = 0;
         } else {
-            obs = s.observation;
+            ep.obs = s.observation;
         }
-
-        if opts.checkpoint_every > 0
-            && step % opts.checkpoint_every == 0
-            && let Some(out) = &opts.out
-        {
-            save_buffer(&buffer, buffer_file.as_deref())?;
-            if !demos.is_empty() {
-                save_buffer(&demos, demos_file.as_deref())?;
-            }
-            agent.save(out, &info(step))?;
+        if self.opts.checkpoint_every > 0 && step % self.opts.checkpoint_every == 0 {
+            self.save_set(step)?;
         }
-        bar.set_position(step);
+        self.bar.set_position(step);
+        Ok(())
     }
-    bar.finish_and_clear();
 
-    let elapsed = started.elapsed().as_secs_f64().max(1e-9);
-    let sps = run_steps as f64 / elapsed;
-    let final_eval = evaluate(env, &mut Deterministic(&mut agent), opts.eval_episodes)?;
-    log_eval(
-        log.as_mut(),
-        "eval",
-        opts.steps.max(start_step),
-        episodes,
-        &final_eval,
-        sps,
-    )?;
-    let end_step = opts.steps.max(start_step);
-    if let (true, Some(out)) = (opts.keep_best, &opts.out) {
+    /// `gradient_steps` updates, each checked: a NaN or infinite loss stops the run here.
+    fn update(&mut self, step: u64) -> Result<()> {
+        let critic_only = step <= self.opts.critic_only_until;
+        for _ in 0..self.cfg.gradient_steps {
+            if self.demos.is_empty() {
+                self.buffer
+                    .sample_into(self.cfg.batch_size, &mut self.rng, &mut self.batch);
+            } else {
+                self.buffer.sample_mixed_into(
+                    &self.demos,
+                    self.demo_rows,
+                    self.cfg.batch_size,
+                    &mut self.rng,
+                    &mut self.batch,
+                );
+            }
+            let stats = if critic_only {
+                self.agent.update_critic(&self.batch)
+            } else {
+                self.agent.update(&self.batch)
+            };
+            if let Some(what) = non_finite_loss(&stats, critic_only) {
+                return Err(self.diverged(step, what));
+            }
+            self.last = Some(stats);
+        }
+        Ok(())
+    }
+
+    fn end_episode(
+        &mut self,
+        env: &mut dyn Environment,
+        step: u64,
+        s: &crate::env::Step,
+        ep: &Episode,
+    ) -> Result<()> {
+        self.episodes += 1;
+        let success = s.outcome == Some(Outcome::Success);
+        self.recent.push_back((ep.ret, success));
+        if self.recent.len() > 100 {
+            self.recent.pop_front();
+        }
+        let sps = self.steps_per_second(step);
+        let (c, a, al) = self.last.map_or((f32::NAN, f32::NAN, self.agent.alpha()), |u| {
+            (u.critic_loss, u.actor_loss, u.alpha)
+        });
+        if let Some(log) = self.log.as_mut() {
+            log.line(&format!(
+                "episode,{step},{},{:.4},{},{},{},{c:.6},{a:.6},{al:.6},{sps:.1},,,",
+                self.episodes,
+                ep.ret,
+                ep.len,
+                success as u8,
+                outcome_name(s.outcome)
+            ))?;
+            if let Some((count, first)) = crate::sim::mjlog::take_warnings() {
+                log.note("warning", step, self.episodes, &format!("MuJoCo warned {count} times; first: {first}"))?;
+            }
+        }
+        let n = self.recent.len() as f64;
+        let mean_ret = self.recent.iter().map(|r| r.0).sum::<f64>() / n;
+        let succ = 100.0 * self.recent.iter().filter(|r| r.1).count() as f64 / n;
+        self.bar.set_message(format!(
+            "success {succ:.0}% return {mean_ret:.1} α {:.3}",
+            self.agent.alpha()
+        ));
+        if self.eval_due {
+            self.eval_due = false;
+            self.periodic_eval(env, step, sps)?;
+        }
+        Ok(())
+    }
+
+    fn steps_per_second(&self, step: u64) -> f64 {
+        (step - self.start_step) as f64 / self.started.elapsed().as_secs_f64().max(1e-9)
+    }
+
+    fn periodic_eval(&mut self, env: &mut dyn Environment, step: u64, sps: f64) -> Result<()> {
+        let report = evaluate(env, &mut Deterministic(&mut self.agent), self.opts.eval_episodes)?;
+        log_eval(self.log.as_mut(), "eval", step, self.episodes, &report, sps)?;
+        self.evaluations.push((step, report));
+        self.validate_and_keep_best(env, step, sps)
+    }
+
+    fn validate_and_keep_best(&mut self, env: &mut dyn Environment, step: u64, sps: f64) -> Result<()> {
+        let Some(files) = self.files.as_ref().filter(|_| self.opts.keep_best) else {
+            return Ok(());
+        };
         let v = validate(
             env,
-            &mut Deterministic(&mut agent),
-            opts.eval_episodes,
+            &mut Deterministic(&mut self.agent),
+            self.opts.eval_episodes,
             VALIDATION_SEED,
         )?;
-        log_eval(log.as_mut(), "valid", end_step, episodes, &v, sps)?;
-        keep_if_best(&mut best, &v, &agent, out, &info(end_step))?;
-    }
-    if let Some(out) = &opts.out {
-        save_buffer(&buffer, buffer_file.as_deref())?;
-        if !demos.is_empty() {
-            save_buffer(&demos, demos_file.as_deref())?;
+        log_eval(self.log.as_mut(), "valid", step, self.episodes, &v, sps)?;
+        if self.agent.non_finite().is_some() {
+            return Ok(()); // the next checkpoint reports it; never keep it as the best
         }
-        agent.save(out, &info(opts.steps.max(start_step)))?;
+        let info = self.info(step);
+        keep_if_best(&mut self.best, &v, &self.agent, files, &info)
     }
-    Ok(TrainSummary {
-        steps: opts.steps.max(start_step),
-        run_steps,
-        episodes,
-        steps_per_second: sps,
-        final_eval,
-        evaluations,
-        checkpoint: opts.out.clone(),
-        last_update: last,
-    })
+
+    /// Write the checkpoint set at `step` unless this step's set is already written.
+    fn save_set(&mut self, step: u64) -> Result<()> {
+        if self.last_saved == Some(step) {
+            return Ok(());
+        }
+        self.write_set(step)
+    }
+
+    /// Write the checkpoint set at `step`, refusing a non-finite agent.
+    fn write_set(&mut self, step: u64) -> Result<()> {
+        let Some(files) = &self.files else {
+            return Ok(());
+        };
+        if let Some(name) = self.agent.non_finite() {
+            return Err(self.diverged(step, format!("{name} is not finite")));
+        }
+        let log_bytes = self.log.as_mut().map(CsvLog::sync).transpose()?;
+        files.save_set(
+            &self.agent,
+            &self.info(step),
+            &self.buffer,
+            &self.demos,
+            log_bytes,
+            &mut self.set_state,
+        )?;
+        self.last_saved = Some(step);
+        Ok(())
+    }
+
+    fn diverged(&mut self, step: u64, what: String) -> Error {
+        if let Some(log) = self.log.as_mut() {
+            let _ = log.note("diverged", step, self.episodes, &what);
+        }
+        let kept = match (&self.files, self.last_saved) {
+            (Some(f), Some(saved)) => format!(
+                "the last good checkpoint set (step {saved}) is kept at {}",
+                f.out.display()
+            ),
+            (Some(_), None) => "no checkpoint was written".into(),
+            (None, _) => "nothing was saved (no --out)".into(),
+        };
+        Error::Diverged { step, what, kept }
+    }
+
+    fn interrupted(&self, signal: i32, step: u64, files: Option<&RunFiles>) -> Error {
+        let (saved, resume) = match files {
+            Some(f) => (
+                format!("the checkpoint set at {} is complete", f.out.display()),
+                "continue with the same command and --resume".to_string(),
+            ),
+            None if self.opts.out.is_some() => (
+                "stopped during the demonstrations, before learning: nothing saved".into(),
+                "start the run again without --resume".into(),
+            ),
+            None => ("nothing was saved (no --out)".into(), String::new()),
+        };
+        Error::Interrupted {
+            signal,
+            signal_name: signal_name(signal),
+            step,
+            saved,
+            resume,
+        }
+    }
+
+    /// The final evaluation, validation and checkpoint set.
+    fn finish(mut self, env: &mut dyn Environment) -> Result<TrainSummary> {
+        self.bar.finish_and_clear();
+        let end_step = self.opts.steps.max(self.start_step);
+        if let Some(signal) = self.opts.stop_signal() {
+            self.save_set(end_step)?;
+            return Err(self.interrupted(signal, end_step, self.files.as_ref()));
+        }
+        let elapsed = self.started.elapsed().as_secs_f64().max(1e-9);
+        let sps = self.run_steps as f64 / elapsed;
+        let final_eval = evaluate(env, &mut Deterministic(&mut self.agent), self.opts.eval_episodes)?;
+        log_eval(self.log.as_mut(), "eval", end_step, self.episodes, &final_eval, sps)?;
+        self.validate_and_keep_best(env, end_step, sps)?;
+        // Written even if the last step wrote one: the final rows are logged after it.
+        self.write_set(end_step)?;
+        Ok(TrainSummary {
+            steps: end_step,
+            run_steps: self.run_steps,
+            episodes: self.episodes,
+            steps_per_second: sps,
+            final_eval,
+            evaluations: std::mem::take(&mut self.evaluations),
+            checkpoint: self.opts.out.clone(),
+            last_update: self.last,
+        })
+    }
 }
 
-/// The replay buffer saved beside a checkpoint (`<out>.buffer`), for exact resumes.
-fn load_buffer(path: &Path, obs_size: usize, act_size: usize) -> Result<ReplayBuffer> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let buffer = ReplayBuffer::from_bytes(&bytes)
-        .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
-    if buffer.sizes() != (obs_size, act_size) {
-        return Err(Error::Invalid(format!(
-            "{}: replay buffer holds sizes {:?}, the environment has ({obs_size}, {act_size})",
-            path.display(),
-            buffer.sizes()
-        )));
+impl Drop for Run<'_> {
+    /// Also on an error: the bar must not stay on the terminal above the error line.
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
     }
-    Ok(buffer)
 }
 
-fn save_buffer(buffer: &ReplayBuffer, path: Option<&Path>) -> Result<()> {
-    match path {
-        Some(p) => crate::sac::checkpoint::write_atomic(p, &buffer.to_bytes()),
-        None => Ok(()),
+/// The episode in flight.
+struct Episode {
+    obs: Vec<f32>,
+    ret: f64,
+    len: u64,
+}
+
+/// The first loss of `stats` that is NaN or infinite (the actor's is NaN by design in a
+/// critic-only step).
+fn non_finite_loss(stats: &UpdateStats, critic_only: bool) -> Option<String> {
+    let losses = [
+        ("critic loss", stats.critic_loss),
+        ("actor loss", if critic_only { 0.0 } else { stats.actor_loss }),
+        ("entropy coefficient loss", stats.entropy_coef_loss),
+        ("entropy coefficient α", stats.alpha),
+    ];
+    losses
+        .into_iter()
+        .find(|(_, v)| !v.is_finite())
+        .map(|(name, v)| format!("{name} is {v}"))
+}
+
+/// An environment must hand out finite numbers; one NaN in the buffer poisons every batch
+/// that samples it.
+fn check_finite_step(obs: &[f32], s: &crate::env::Step, step: u64) -> Result<()> {
+    let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+    if finite(obs) && finite(&s.observation) && s.reward.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::Simulation(format!(
+            "step {step}: the environment returned a non-finite observation or reward"
+        )))
+    }
+}
+
+fn signal_name(signal: i32) -> &'static str {
+    match signal {
+        2 => "SIGINT",
+        15 => "SIGTERM",
+        _ => "a signal",
     }
 }
 
@@ -589,7 +982,7 @@ fn keep_if_best(
     best: &mut Option<BestRecord>,
     v: &EvalReport,
     agent: &SacAgent<Backend>,
-    out: &Path,
+    files: &RunFiles,
     info: &CheckpointInfo,
 ) -> Result<()> {
     if best.is_some_and(|b| !b.beaten_by(v)) {
@@ -600,22 +993,17 @@ fn keep_if_best(
         success_pct: v.success_rate_pct,
         mean_steps: v.mean_steps,
     };
-    agent.save(&best_path(out), info)?;
+    agent.save(&files.best, info)?;
     let json = serde_json::to_vec_pretty(&record)
         .map_err(|e| Error::Invalid(format!("best record: {e}")))?;
-    crate::sac::checkpoint::write_atomic(&best_json_path(out), &json)?;
+    crate::durable::write_atomic(&files.best_json, &json)?;
     *best = Some(record);
     Ok(())
 }
 
-fn best_json_path(out: &Path) -> PathBuf {
-    out.with_extension("best.json")
-}
-
-fn read_best(out: &Path) -> Result<BestRecord> {
-    let path = best_json_path(out);
-    let text = std::fs::read_to_string(&path).map_err(|source| Error::Io {
-        path: path.clone(),
+fn read_best(path: &Path) -> Result<BestRecord> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
         source,
     })?;
     serde_json::from_str(&text)
@@ -642,6 +1030,22 @@ fn log_eval(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn task_differences_name_the_first_key() {
+        let a = "[physics]\nsubsteps = 10\nfriction = 0.5\n[peg]\nmass = 0.1\n";
+        let b = "[physics]\nsubsteps = 20\nfriction = 0.5\n[peg]\nmass = 0.1\n";
+        assert_eq!(first_difference(a, a), None);
+        assert_eq!(
+            first_difference(a, b).as_deref(),
+            Some("physics.substeps: 10 stored, 20 given")
+        );
+        let c = "[physics]\nsubsteps = 10\nfriction = 0.5\n";
+        assert_eq!(
+            first_difference(a, c).as_deref(),
+            Some("peg: {mass = 0.1} stored, absent given")
+        );
+    }
 
     #[test]
     fn best_is_more_success_then_fewer_steps() {
