@@ -7,6 +7,7 @@ pub mod eval;
 pub mod heatmap;
 pub mod plots;
 pub mod robustness;
+pub mod run_files;
 pub mod scenarios;
 pub mod stats;
 pub mod trace;
