@@ -1,6 +1,7 @@
 //! Command-line interface: parse with clap, validate once, run one subcommand.
 //!
-//! `train`, `eval`, `study`, `bench` and `pendulum`; every error reaches `main` as one line.
+//! `train`, `eval`, `study`, `bench`, `trace`, `render` and `pendulum`; every error reaches
+//! `main` as one line.
 
 use std::path::PathBuf;
 
@@ -12,11 +13,13 @@ use pegrl::env::Policy;
 use pegrl::sac::SacConfig;
 use pegrl::sac::{Backend, SacAgent};
 use pegrl::sim::PegInHoleEnv;
+use pegrl::sim::render::Shot;
 use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::study::eval::EvalReport;
 use pegrl::study::eval::evaluate;
+use pegrl::study::trace_plot::{TracePlotInfo, plot_trace};
 use pegrl::study::train::{DEMO_EPISODES, DEMO_NOISE, TrainOptions, train_with_demonstrator};
-use pegrl::study::{bench, scenarios, trace};
+use pegrl::study::{bench, media, scenarios, trace};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -41,6 +44,8 @@ pub enum Command {
     Bench(BenchArgs),
     /// Record one episode step by step as CSV (tip, goal, force, moment, action, reward).
     Trace(TraceArgs),
+    /// Film one episode offscreen (MuJoCo's renderer): an animated GIF, one PNG or PNG frames.
+    Render(RenderArgs),
     /// Learner sanity check on Pendulum (RL Zoo reports −157 ± 89 after 20k steps).
     Pendulum(PendulumArgs),
 }
@@ -240,6 +245,42 @@ pub struct TraceArgs {
     /// CSV file to write [default: stdout].
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also draw the episode as one figure (PNG): path from above, height, force, gains.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ShotKind {
+    /// The peg and the hole, from the side.
+    Close,
+    /// The whole arm.
+    Wide,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub who: PolicyArgs,
+    /// Index of the fixed evaluation start.
+    #[arg(long, default_value_t = 0)]
+    pub start: usize,
+    /// FILE.gif (the episode), FILE.png (one frame) or a folder (every frame as PNG).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = ShotKind::Close)]
+    pub shot: ShotKind,
+    /// Frame width and height (pixels).
+    #[arg(long, default_value_t = 480)]
+    pub width: usize,
+    #[arg(long, default_value_t = 360)]
+    pub height: usize,
+    /// Film every n-th learning step (the first and last always).
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// With a .png: the learning step shown [default: the last].
+    #[arg(long)]
+    pub frame: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -371,13 +412,64 @@ fn run_eval(args: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// "UR5e agent on the Panda, start 1": the caption of a picture of one episode.
+fn episode_title(who: &PolicyArgs, start: usize) -> String {
+    let actor = match who.policy {
+        PolicyKind::Model => who
+            .model_path()
+            .file_name()
+            .map_or("model".into(), |n| n.to_string_lossy().into_owned()),
+        _ => who.describe(),
+    };
+    format!("{actor} on {}, start {start}", who.robot)
+}
+
 fn run_trace(args: &TraceArgs) -> Result<()> {
     let (mut env, mut policy) = args.who.build()?;
-    let csv = trace::trace_episode(&mut env, policy.as_mut(), args.start)?;
+    let rows = trace::trace_episode(&mut env, policy.as_mut(), args.start)?;
+    if let Some(plot) = &args.plot {
+        let info = TracePlotInfo::new(episode_title(&args.who, args.start), env.task());
+        plot_trace(plot, &rows, &info)?;
+    }
+    let csv = trace::to_csv(&rows);
     match &args.out {
         Some(path) => trace::write_trace(path, &csv)?,
-        None => print!("{csv}"),
+        None if args.plot.is_none() => print!("{csv}"),
+        None => {}
     }
+    Ok(())
+}
+
+fn run_render(args: &RenderArgs) -> Result<()> {
+    let out = media::Output::from_path(&args.out)?;
+    if args.frame.is_some() && !matches!(out, media::Output::Png(_)) {
+        bail!(
+            "--frame picks the step of a single .png; --out {} is not one",
+            args.out.display()
+        );
+    }
+    let (mut env, mut policy) = args.who.build()?;
+    let opts = media::FilmOptions {
+        width: args.width,
+        height: args.height,
+        shot: match args.shot {
+            ShotKind::Close => Shot::Close,
+            ShotKind::Wide => Shot::Wide,
+        },
+        every: args.every,
+        frame: args.frame,
+        title: episode_title(&args.who, args.start),
+    };
+    let s = media::film_episode(&mut env, policy.as_mut(), args.start, &opts, &out)?;
+    println!(
+        "{}: {} frames of {} steps ({}) in {:.1} s",
+        args.out.display(),
+        s.frames,
+        s.steps,
+        s.outcome
+            .map_or("not finished".into(), |o| format!("{o:?}")),
+        s.seconds
+    );
     Ok(())
 }
 
@@ -407,6 +499,7 @@ pub fn run(cli: Cli) -> Result<()> {
             .map(|_| ())
             .map_err(Into::into),
         Command::Trace(a) => run_trace(&a),
+        Command::Render(a) => run_render(&a),
         Command::Pendulum(a) => {
             let r = pegrl::classic::pendulum_benchmark(a.steps, a.seed)?;
             println!("{}", serde_json::to_string_pretty(&r)?);

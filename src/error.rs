@@ -22,6 +22,8 @@ pub enum Error {
     Checkpoint { path: PathBuf, message: String },
     #[error("simulation: {0}")]
     Simulation(String),
+    #[error("render: {0}")]
+    Render(String),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

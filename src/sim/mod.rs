@@ -1,5 +1,5 @@
 //! The simulated task: robot kinematics, MJCF composition, MuJoCo physics, the hybrid
-//! controller, IK and the peg-in-hole environment.
+//! controller, IK, the peg-in-hole environment and offscreen pictures of it.
 
 pub mod bench;
 pub mod controller;
@@ -7,6 +7,7 @@ pub mod env;
 pub mod ik;
 pub mod kinematics;
 pub mod physics;
+pub mod render;
 pub mod scene;
 pub mod scripted;
 pub mod task;

@@ -1,6 +1,7 @@
 //! The MuJoCo side of the task: loads the composed MJCF, resolves ids once, steps the
 //! physics and exposes named readouts (peg tip, flange orientation, F/T sensor, Jacobian,
-//! contacts). This is the only file that talks to mujoco-rs.
+//! contacts). With `render.rs` (the offscreen pictures, which reads this file's model and
+//! data), the only file that talks to mujoco-rs.
 
 use std::ffi::CStr;
 
@@ -151,6 +152,11 @@ impl Physics {
             jacp: vec![0.0; 3 * nv],
             jacr: vec![0.0; 3 * nv],
         })
+    }
+
+    /// The MuJoCo data (its model inside), for the offscreen renderer only.
+    pub(super) fn mj_data_mut(&mut self) -> &mut MjData<Box<MjModel>> {
+        &mut self.data
     }
 
     pub fn dof(&self) -> usize {

@@ -7,6 +7,7 @@
 
 use crate::config::{RobotProfile, TaskConfig};
 use crate::error::{Error, Result};
+use crate::sim::render;
 
 /// Names of what the scene adds, looked up by `physics.rs`.
 pub const PEG_BODY: &str = "peg";
@@ -57,6 +58,18 @@ fn fmt3(v: [f64; 3]) -> String {
     format!("{} {} {}", v[0], v[1], v[2])
 }
 
+/// Colours, chosen to tell the parts apart in a picture (they do not touch the physics): a
+/// bright orange peg, a blue hole block, a wooden table; the arms are light grey (their own
+/// MJCF).
+const PEG_RGBA: &str = "1 0.5 0.05 1";
+const HOLE_RGBA: &str = "0.25 0.5 0.95 1";
+/// Geom group of the hole block's half toward −y, the side the close camera of `render.rs`
+/// looks from: that camera hides it (a cutaway), so the peg stays in sight down the hole.
+/// Groups only choose what is drawn (MuJoCo infers no mass from the static scene), so the
+/// physics is the same.
+pub const CUTAWAY_GROUP: usize = 3;
+const TABLE_RGBA: &str = "0.6 0.5 0.4 1";
+
 /// Radius of the rounded bottom edge of the peg (m): a 0.25 mm fillet.
 pub const PEG_EDGE_RADIUS: f64 = 0.00025;
 /// Number of spheres that model the rounded bottom edge.
@@ -77,7 +90,7 @@ fn peg_xml(task: &TaskConfig) -> String {
     let ixx = m * (3.0 * r * r + len * len) / 12.0;
     let izz = 0.5 * m * r * r;
     let contact = format!(
-        r#"contype="1" conaffinity="0" condim="3" friction="{} 0.005 0.0001" solref="{} {}" solimp="{} {} {}" rgba="0.8 0.5 0.1 1""#,
+        r#"contype="1" conaffinity="0" condim="3" friction="{} 0.005 0.0001" solref="{} {}" solimp="{} {} {}" rgba="{PEG_RGBA}""#,
         p.friction, p.solref[0], p.solref[1], p.solimp[0], p.solimp[1], p.solimp[2]
     );
     let body_half = 0.5 * (len - e);
@@ -123,8 +136,13 @@ fn scene_xml(task: &TaskConfig, hole: [f64; 3]) -> String {
     for i in 0..n {
         let theta = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
         let rc = r_in + 0.5 * wall;
+        let group = if theta.sin() < -1e-9 {
+            CUTAWAY_GROUP
+        } else {
+            0
+        };
         xml += &format!(
-            "  <geom name=\"{HOLE_GEOM_PREFIX}wall{i}\" type=\"box\" size=\"{} {half_width} {}\" pos=\"{} {} {}\" euler=\"0 0 {theta}\" {contact} rgba=\"0.3 0.4 0.6 1\"/>\n",
+            "  <geom name=\"{HOLE_GEOM_PREFIX}wall{i}\" type=\"box\" size=\"{} {half_width} {}\" pos=\"{} {} {}\" euler=\"0 0 {theta}\" {contact} rgba=\"{HOLE_RGBA}\" group=\"{group}\"/>\n",
             0.5 * wall,
             0.5 * depth,
             hx + rc * theta.cos(),
@@ -134,7 +152,7 @@ fn scene_xml(task: &TaskConfig, hole: [f64; 3]) -> String {
     }
     let floor = 0.01;
     xml += &format!(
-        "  <geom name=\"{HOLE_GEOM_PREFIX}floor\" type=\"box\" size=\"{r_out} {r_out} {}\" pos=\"{hx} {hy} {}\" {contact} rgba=\"0.3 0.4 0.6 1\"/>\n",
+        "  <geom name=\"{HOLE_GEOM_PREFIX}floor\" type=\"box\" size=\"{r_out} {r_out} {}\" pos=\"{hx} {hy} {}\" {contact} rgba=\"{HOLE_RGBA}\"/>\n",
         0.5 * floor,
         hz - depth - 0.5 * floor,
     );
@@ -153,16 +171,25 @@ fn scene_xml(task: &TaskConfig, hole: [f64; 3]) -> String {
     .into_iter()
     .enumerate()
     {
+        let group = if dy < 0.0 { CUTAWAY_GROUP } else { 0 };
         xml += &format!(
-            "  <geom name=\"{HOLE_GEOM_PREFIX}plate{k}\" type=\"box\" size=\"{sx} {sy} {}\" pos=\"{} {} {zc}\" {contact} rgba=\"0.3 0.4 0.6 1\"/>\n",
+            "  <geom name=\"{HOLE_GEOM_PREFIX}plate{k}\" type=\"box\" size=\"{sx} {sy} {}\" pos=\"{} {} {zc}\" {contact} rgba=\"{HOLE_RGBA}\" group=\"{group}\"/>\n",
             0.5 * depth,
             hx + dx,
             hy + dy,
         );
     }
+    // A key light from above and in front of the arm (no shadow: shadows tripled the time of
+    // a frame in Mesa's software rasterizer).
+    xml += &format!(
+        "  <light name=\"key\" pos=\"{} {} {}\" dir=\"-0.3 0.5 -1\" diffuse=\"0.6 0.6 0.6\" castshadow=\"false\"/>\n",
+        hx + 0.3,
+        hy - 0.5,
+        hz + 1.0
+    );
     let table_top = hz - depth - floor;
     xml += &format!(
-        "  <geom name=\"table\" type=\"box\" size=\"0.15 0.15 0.02\" pos=\"{hx} {hy} {}\" {contact} rgba=\"0.6 0.5 0.4 1\"/>\n",
+        "  <geom name=\"table\" type=\"box\" size=\"0.15 0.15 0.02\" pos=\"{hx} {hy} {}\" {contact} rgba=\"{TABLE_RGBA}\"/>\n",
         table_top - 0.02
     );
     xml
@@ -218,6 +245,14 @@ pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Re
         .ok_or_else(|| err("no closing </mujoco>".into()))?;
     let options = format!(
         r#"
+<visual>
+  <global offwidth="{offwidth}" offheight="{offheight}"/>
+  <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/>
+  <quality shadowsize="2048"/>
+</visual>
+<asset>
+  <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.1 0.12 0.16" width="64" height="384"/>
+</asset>
 <option timestep="{ts}" integrator="implicitfast" cone="elliptic" impratio="{imp}">
   <flag multiccd="enable"/>
 </option>
@@ -228,6 +263,8 @@ pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Re
 "#,
         ts = task.physics.timestep(),
         imp = task.physics.impratio,
+        offwidth = render::MAX_WIDTH,
+        offheight = render::MAX_HEIGHT,
     );
     xml.insert_str(end, &options);
     Ok(xml)

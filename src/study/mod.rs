@@ -4,7 +4,9 @@
 pub mod bench;
 pub mod dynamics;
 pub mod eval;
+pub mod media;
 pub mod plots;
 pub mod scenarios;
 pub mod trace;
+pub mod trace_plot;
 pub mod train;

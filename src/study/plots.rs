@@ -15,14 +15,14 @@ use crate::error::{Error, Result};
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-fn fonts() {
+pub(crate) fn fonts() {
     REGISTER.call_once(|| {
         // The embedded font parses: a failure here is a build defect, not user input.
         let _ = register_font("sans-serif", FontStyle::Normal, FONT);
     });
 }
 
-fn plot_error(path: &Path, e: impl std::fmt::Display) -> Error {
+pub(crate) fn plot_error(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Invalid(format!("cannot draw {}: {e}", path.display()))
 }
 
