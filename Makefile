@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIN := target/release/pegrl
 export OPENBLAS_NUM_THREADS := 1
 
-.PHONY: setup build run test lint smoke bench study clean-mujoco
+.PHONY: setup build run test lint smoke bench study media clean-mujoco
 
 # Fetch libmujoco 3.17.0 from the PyPI wheel into third_party/ (a no-op when present).
 setup:
@@ -34,6 +34,10 @@ bench: build
 
 study: build
 	$(BIN) study
+
+# The README's GIFs and trace plots of the shipped agents (docs/media/).
+media: build
+	bash scripts/render-readme.sh
 
 clean-mujoco:
 	rm -rf third_party/mujoco

@@ -60,7 +60,9 @@ fn mean_diff(a: &Frame, b: &Frame, inside: impl Fn(usize, usize) -> bool) -> f64
         for x in 0..a.width {
             if inside(x, y) {
                 let (p, q) = (pixel(a, x, y), pixel(b, x, y));
-                sum += (0..3).map(|c| (f64::from(p[c]) - f64::from(q[c])).abs()).sum::<f64>();
+                sum += (0..3)
+                    .map(|c| (f64::from(p[c]) - f64::from(q[c])).abs())
+                    .sum::<f64>();
                 n += 3;
             }
         }
@@ -83,7 +85,10 @@ fn shoot(renderer: &mut SceneRenderer, env: &mut PegInHoleEnv) -> Shot1 {
         r.project(p, &v).expect("the peg is in front of the camera")
     };
     let centre = project(renderer, physics, 0.5 * (tip + top));
-    let (a, b) = (project(renderer, physics, tip), project(renderer, physics, top));
+    let (a, b) = (
+        project(renderer, physics, tip),
+        project(renderer, physics, top),
+    );
     // Half the peg's 20 mm width in pixels, from the projected length of its 80 mm axis.
     let half = 0.125 * ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt() + 2.0;
     let bbox = (
@@ -126,7 +131,11 @@ fn frames_show_the_peg_where_the_physics_has_it_and_change_where_it_moves() {
         // Not blank: many colours, and a spread of brightness.
         let distinct: std::collections::HashSet<[u8; 3]> =
             (0..W * H).map(|i| pixel(f, i % W, i / W)).collect();
-        assert!(distinct.len() > 200, "frame {k}: {} colours", distinct.len());
+        assert!(
+            distinct.len() > 200,
+            "frame {k}: {} colours",
+            distinct.len()
+        );
         let (centroid, n) = peg_pixels(f);
         assert!(n > 300, "frame {k}: only {n} peg-coloured pixels");
         // The peg is drawn where the physics puts it: the orange pixels sit on the projection
@@ -200,7 +209,10 @@ fn render_writes_a_gif_a_png_and_a_folder_of_frames() {
         frames.push((f.delay, f.buffer.to_vec()));
     }
     assert_eq!(frames.len(), s.frames);
-    assert!(frames[..frames.len() - 1].iter().all(|f| f.0 == 50), "10 steps at 20 Hz");
+    assert!(
+        frames[..frames.len() - 1].iter().all(|f| f.0 == 50),
+        "10 steps at 20 Hz"
+    );
     assert!(frames.last().unwrap().0 > 100, "the last frame is held");
     assert_ne!(frames[0].1, frames[frames.len() - 1].1, "the episode moves");
 
@@ -232,7 +244,9 @@ fn render_output_kind_comes_from_the_extension() {
         Output::from_path(Path::new("frames")).unwrap(),
         Output::Folder(_)
     ));
-    let err = Output::from_path(Path::new("a.mp4")).unwrap_err().to_string();
+    let err = Output::from_path(Path::new("a.mp4"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("a.mp4") && err.contains(".gif"), "{err}");
 }
 

@@ -1,5 +1,6 @@
 //! pegrl's one integration-test binary (`autotests = false`); one module per concern.
 
+mod render;
 mod sac_agent;
 mod sac_checkpoint;
 mod sac_train;

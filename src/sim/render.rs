@@ -61,7 +61,7 @@ impl View {
             },
             Shot::Wide => Self {
                 lookat: 0.5 * (hole + base) + Vector3::new(0.0, 0.0, 0.25),
-                distance: 1.5,
+                distance: 1.2,
                 azimuth: 120.0,
                 elevation: -15.0,
                 cutaway: false,

@@ -241,10 +241,13 @@ pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
 fn state_line(row: Option<&TraceRow>, env: &PegInHoleEnv) -> String {
     let (step, force) = row.map_or((0, 0.0), |r| (r.step, r.force.norm()));
     let z_mm = env.tip().z * 1e3;
-    let height = if z_mm >= 0.0 {
+    // Within 0.05 mm the tip rests on the face (it sinks that far into the soft contact).
+    let height = if z_mm.abs() < 0.05 {
+        "tip on the face".to_string()
+    } else if z_mm > 0.0 {
         format!("tip {z_mm:.1} mm above the face")
     } else {
-        format!("tip {:.1} mm into the hole", -z_mm)
+        format!("tip {:.1} mm below the face", -z_mm)
     };
     format!("step {step:>3}   |F| {force:5.1} N   {height}")
 }
