@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIN := target/release/pegrl
 export OPENBLAS_NUM_THREADS := 1
 
-.PHONY: setup build run test smoke bench study robustness clean-mujoco
+.PHONY: setup build run test smoke bench study robustness media clean-mujoco
 
 # Fetch libmujoco 3.17.0 from the PyPI wheel into third_party/ (a no-op when present).
 setup:
@@ -38,6 +38,10 @@ study: build
 
 robustness: build
 	$(BIN) robustness
+
+# The README's GIFs and trace plots of the shipped agents (docs/media/).
+media: build
+	bash scripts/render-readme.sh
 
 clean-mujoco:
 	rm -rf third_party/mujoco

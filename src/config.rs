@@ -160,7 +160,10 @@ impl RobotProfile {
         let n = self.joints.len();
         check(n > 0, path, || "joints must not be empty".into())?;
         for (what, names) in [("joints", &self.joints), ("actuators", &self.actuators)] {
-            let dup = names.iter().enumerate().find(|(i, x)| names[..*i].contains(x));
+            let dup = names
+                .iter()
+                .enumerate()
+                .find(|(i, x)| names[..*i].contains(x));
             check(dup.is_none(), path, || {
                 format!("{what} lists '{}' twice", dup.map_or("", |d| d.1))
             })?;
@@ -540,7 +543,11 @@ impl TaskConfig {
         let counts = [
             ("hole.sides", self.hole.sides, MAX_HOLE_SIDES),
             ("physics.substeps", self.physics.substeps, MAX_SUBSTEPS),
-            ("physics.ticks_per_step", self.physics.ticks_per_step, MAX_TICKS_PER_STEP),
+            (
+                "physics.ticks_per_step",
+                self.physics.ticks_per_step,
+                MAX_TICKS_PER_STEP,
+            ),
             ("reward.max_steps", self.reward.max_steps, MAX_EPISODE_STEPS),
         ];
         for (name, value, max) in counts {
@@ -558,7 +565,11 @@ impl TaskConfig {
             ("start.off_axis", self.start.off_axis),
             ("start.goal_error_radius", self.start.goal_error_radius),
         ];
-        let deltas = self.controller.delta.iter().map(|&d| ("controller.delta", d));
+        let deltas = self
+            .controller
+            .delta
+            .iter()
+            .map(|&d| ("controller.delta", d));
         for (name, v) in lengths.into_iter().chain(deltas) {
             check(v.abs() <= MAX_LENGTH, path, || {
                 format!("{name} = {v} m exceeds {MAX_LENGTH} m")

@@ -54,6 +54,8 @@ pub enum Error {
         saved: String,
         resume: String,
     },
+    #[error("render: {0}")]
+    Render(String),
 }
 
 impl Error {

@@ -399,8 +399,7 @@ fn check_sizes(path: &Path, meta: &CheckpointMeta, options: &LoadOptions) -> Res
             ),
         ));
     }
-    if meta.sac.actor_hidden != meta.actor_hidden || meta.sac.critic_hidden != meta.critic_hidden
-    {
+    if meta.sac.actor_hidden != meta.actor_hidden || meta.sac.critic_hidden != meta.critic_hidden {
         return Err(ckpt_err(path, "inconsistent network sizes in metadata"));
     }
     Ok(())

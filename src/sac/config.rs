@@ -99,7 +99,8 @@ impl SacConfig {
             path: origin.to_path_buf(),
             message,
         };
-        let value: toml::Table = toml::from_str(text).map_err(|e| config_err(e.message().to_string()))?;
+        let value: toml::Table =
+            toml::from_str(text).map_err(|e| config_err(e.message().to_string()))?;
         crate::config::check_finite(&value).map_err(config_err)?;
         let config: Self = value
             .try_into()
@@ -213,7 +214,11 @@ impl SacConfig {
     /// The documented upper bounds of every size.
     fn validate_bounds(&self) -> std::result::Result<(), String> {
         let sizes = [
-            ("buffer_size", self.buffer_size, crate::sac::buffer::MAX_TRANSITIONS),
+            (
+                "buffer_size",
+                self.buffer_size,
+                crate::sac::buffer::MAX_TRANSITIONS,
+            ),
             ("batch_size", self.batch_size, MAX_BATCH_SIZE),
             ("gradient_steps", self.gradient_steps, MAX_GRADIENT_STEPS),
         ];
@@ -268,7 +273,10 @@ mod tests {
         for (text, named) in [
             ("actor_lr = nan", "actor_lr = nan"),
             ("tau = inf", "tau = inf"),
-            ("batch_size = 100000000000\nbuffer_size = 100000000000", "exceeds its upper bound"),
+            (
+                "batch_size = 100000000000\nbuffer_size = 100000000000",
+                "exceeds its upper bound",
+            ),
             ("actor_hidden = [100000000, 64]", "width 100000000 exceeds"),
         ] {
             let err = SacConfig::from_toml_str(text, p).unwrap_err().to_string();

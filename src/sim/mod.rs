@@ -1,5 +1,5 @@
 //! The simulated task: robot kinematics, MJCF composition, MuJoCo physics, the hybrid
-//! controller, IK and the peg-in-hole environment.
+//! controller, IK, the peg-in-hole environment and offscreen pictures of it.
 
 pub mod bench;
 pub mod controller;
@@ -8,6 +8,7 @@ pub mod ik;
 pub mod kinematics;
 pub mod mjlog;
 pub mod physics;
+pub mod render;
 pub mod scene;
 pub mod scripted;
 pub mod task;
