@@ -192,15 +192,9 @@ pub struct PhysicsConfig {
     pub solimp: [f64; 3],
     /// Scale of every joint servo's stiffness kp (1 = the arm's own MJCF). With
     /// `servo_damping` it sets how fast the arm follows a command and how stiff it is in contact.
-    #[serde(default = "one")]
     pub servo_stiffness: f64,
     /// Scale of every joint servo's damping kv (1 = the arm's own MJCF).
-    #[serde(default = "one")]
     pub servo_damping: f64,
-}
-
-fn one() -> f64 {
-    1.0
 }
 
 impl PhysicsConfig {
@@ -261,10 +255,8 @@ pub struct RewardConfig {
     pub shaping_gamma: f64,
     /// Contact force a step may reach without cost (N); above it every newton of the step's
     /// peak costs `alpha_force_excess`. Gentle contact: the limit is what a careful search needs.
-    #[serde(default)]
     pub force_soft_limit: f64,
     /// Cost per newton of peak force above `force_soft_limit`, per step (1/N); 0 = off.
-    #[serde(default)]
     pub alpha_force_excess: f64,
 }
 
