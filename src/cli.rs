@@ -441,7 +441,9 @@ fn bench_counts(a: &BenchArgs) -> pegrl::Result<()> {
         ("--train-steps", a.train_steps),
     ] {
         if n == 0 {
-            return Err(pegrl::Error::Invalid(format!("{flag} 0: must be at least 1")));
+            return Err(pegrl::Error::Invalid(format!(
+                "{flag} 0: must be at least 1"
+            )));
         }
     }
     Ok(())

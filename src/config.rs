@@ -39,11 +39,37 @@ fn parse_str<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T>
         path: path.to_path_buf(),
         message,
     };
-    let table: toml::Table = toml::from_str(text).map_err(|e| config_err(e.message().into()))?;
+    let table: toml::Table =
+        toml::from_str(text).map_err(|e| config_err(toml_message(text, &e)))?;
     check_finite(&table).map_err(config_err)?;
-    table
-        .try_into()
-        .map_err(|e: toml::de::Error| config_err(e.message().into()))
+    // From the text again, not the table: errors then carry the line they come from.
+    toml::from_str(text).map_err(|e| config_err(toml_message(text, &e)))
+}
+
+/// A TOML error on one line, with the line it points at (`invalid floating-point number
+/// (line 3: ``actor_lr = 1e400``)`), so the bad key is named even where the parser's message
+/// does not name it.
+pub fn toml_message(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    let Some(span) = e.span() else {
+        return message;
+    };
+    let line_no = text
+        .get(..span.start)
+        .map_or(0, |t| t.matches('\n').count())
+        + 1;
+    let line = text.lines().nth(line_no - 1).unwrap_or("").trim();
+    format!("{message} (line {line_no}: `{line}`)")
+}
+
+/// A number for a message: plain when short (`0.03`), in exponent form when not (`1e300`).
+pub fn show(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
 }
 
 /// The first float of `table` (at any depth) that is NaN or infinite, as an error naming its
@@ -160,7 +186,10 @@ impl RobotProfile {
         let n = self.joints.len();
         check(n > 0, path, || "joints must not be empty".into())?;
         for (what, names) in [("joints", &self.joints), ("actuators", &self.actuators)] {
-            let dup = names.iter().enumerate().find(|(i, x)| names[..*i].contains(x));
+            let dup = names
+                .iter()
+                .enumerate()
+                .find(|(i, x)| names[..*i].contains(x));
             check(dup.is_none(), path, || {
                 format!("{what} lists '{}' twice", dup.map_or("", |d| d.1))
             })?;
@@ -472,7 +501,11 @@ impl TaskConfig {
         let counts = [
             ("hole.sides", self.hole.sides, MAX_HOLE_SIDES),
             ("physics.substeps", self.physics.substeps, MAX_SUBSTEPS),
-            ("physics.ticks_per_step", self.physics.ticks_per_step, MAX_TICKS_PER_STEP),
+            (
+                "physics.ticks_per_step",
+                self.physics.ticks_per_step,
+                MAX_TICKS_PER_STEP,
+            ),
             ("reward.max_steps", self.reward.max_steps, MAX_EPISODE_STEPS),
         ];
         for (name, value, max) in counts {
@@ -490,16 +523,20 @@ impl TaskConfig {
             ("start.off_axis", self.start.off_axis),
             ("start.goal_error_radius", self.start.goal_error_radius),
         ];
-        let deltas = self.controller.delta.iter().map(|&d| ("controller.delta", d));
+        let deltas = self
+            .controller
+            .delta
+            .iter()
+            .map(|&d| ("controller.delta", d));
         for (name, v) in lengths.into_iter().chain(deltas) {
             check(v.abs() <= MAX_LENGTH, path, || {
-                format!("{name} = {v} m exceeds {MAX_LENGTH} m")
+                format!("{name} = {} m exceeds {MAX_LENGTH} m", show(v))
             })?;
         }
         check(self.physics.control_hz <= MAX_CONTROL_HZ, path, || {
             format!(
                 "physics.control_hz = {} exceeds {MAX_CONTROL_HZ}",
-                self.physics.control_hz
+                show(self.physics.control_hz)
             )
         })?;
         check(self.hole.clearance < self.peg.diameter, path, || {

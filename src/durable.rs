@@ -261,7 +261,10 @@ mod tests {
         let err = RunLock::acquire(&lock_path, &out).unwrap_err();
         let text = err.to_string();
         assert!(matches!(err, Error::Locked { .. }), "{text}");
-        assert!(text.contains(&format!("pid {}", std::process::id())), "{text}");
+        assert!(
+            text.contains(&format!("pid {}", std::process::id())),
+            "{text}"
+        );
         assert!(text.contains("run.mpk"), "{text}");
         drop(first);
         assert!(!lock_path.exists());

@@ -45,7 +45,11 @@ fn leaves(table: &toml::Table) -> Vec<(String, toml::Value)> {
         match v {
             toml::Value::Table(t) => {
                 for (k, v) in t {
-                    let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
                     walk(key, v, out);
                 }
             }
@@ -92,7 +96,9 @@ fn with_leaf(table: &toml::Table, key: &str, value: Option<toml::Value>) -> toml
 }
 
 fn shipped(name: &str) -> toml::Table {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("configs")
+        .join(name);
     std::fs::read_to_string(path).unwrap().parse().unwrap()
 }
 
@@ -137,7 +143,10 @@ fn generated(
         }
         if bounded.contains(&key.as_str()) {
             let names = format!("{key} = 1000000000000 exceeds its upper bound");
-            add(with_leaf(&base, &key, Some(toml::Value::Integer(1_000_000_000_000))), names);
+            add(
+                with_leaf(&base, &key, Some(toml::Value::Integer(1_000_000_000_000))),
+                names,
+            );
         }
     }
     // Every key (arrays whole) removed: the task has no defaults, so each is required.
@@ -147,7 +156,10 @@ fn generated(
         .collect();
     for key in keys.iter().filter(|_| require_all) {
         let leaf = key.rsplit('.').next().unwrap();
-        add(with_leaf(&base, key, None), format!("missing field `{leaf}`"));
+        add(
+            with_leaf(&base, key, None),
+            format!("missing field `{leaf}`"),
+        );
     }
     let tables: Vec<String> = base
         .iter()
@@ -156,7 +168,10 @@ fn generated(
         .chain(["bogus".to_string()])
         .collect();
     for key in tables {
-        add(with_leaf(&base, &key, Some(toml::Value::Integer(1))), "unknown field `bogus`".into());
+        add(
+            with_leaf(&base, &key, Some(toml::Value::Integer(1))),
+            "unknown field `bogus`".into(),
+        );
     }
     cases
 }
@@ -176,65 +191,224 @@ fn handwritten(dir: &Path) -> Vec<Case> {
     let existing = out("existing.mpk");
     std::fs::write(&existing, b"x").unwrap();
     let train = |extra: &[&str], o: &str| {
-        let mut a = strings(&["train", "--robot", "ur5e", "--steps", "10", "--quiet", "--out", o]);
+        let mut a = strings(&[
+            "train", "--robot", "ur5e", "--steps", "10", "--quiet", "--out", o,
+        ]);
         a.extend(strings(extra));
         a
     };
     let mut task = shipped("task.toml");
-    let mut task_case = |key: &str, v: toml::Value, names: &str, cases: &mut Vec<Case>| {
-        let p = write(dir, &format!("task-{key}.toml"), &with_leaf(&task, key, Some(v)));
-        cases.push(case(&["eval", "--policy", "scripted", "--episodes", "1", "--task", &p.display().to_string()], names));
+    let task_case = |key: &str, v: toml::Value, names: &str, cases: &mut Vec<Case>| {
+        let p = write(
+            dir,
+            &format!("task-{key}.toml"),
+            &with_leaf(&task, key, Some(v)),
+        );
+        cases.push(case(
+            &[
+                "eval",
+                "--policy",
+                "scripted",
+                "--episodes",
+                "1",
+                "--task",
+                &p.display().to_string(),
+            ],
+            names,
+        ));
     };
     let mut cases = vec![
-        Case { args: train(&[], &out("x.csv")), names: "x.csv: must end in .mpk".into() },
-        Case { args: train(&[], &out("x.buffer")), names: "x.buffer: must end in .mpk".into() },
-        Case { args: train(&[], &out("x.demos")), names: "x.demos: must end in .mpk".into() },
-        Case { args: train(&[], &format!("{d}/sub/")), names: "sub/: is a folder".into() },
-        Case { args: train(&[], &folder), names: "folder.mpk: is a folder".into() },
-        Case { args: train(&[], &out("x.best.mpk")), names: "x.best.mpk: is the name".into() },
-        Case { args: train(&[], "/proc/pegrl-no/x.mpk"), names: "cannot write /proc/pegrl-no".into() },
-        Case { args: train(&[], &existing), names: "existing.mpk exists: pass --resume".into() },
-        Case { args: train(&["--resume"], &out("never.mpk")), names: "nothing to resume: ".into() },
-        Case { args: train(&["--demos", "18446744073709551615"], &out("a.mpk")), names: "--demos 18446744073709551615 exceeds".into() },
-        Case { args: train(&["--demos", "1000000000"], &out("a.mpk")), names: "--demos 1000000000 exceeds".into() },
-        Case { args: train(&["--demo-noise", "1e30"], &out("a.mpk")), names: "--demo-noise 1000000000000000000000000000000 must be".into() },
-        Case { args: train(&["--demo-noise", "NaN"], &out("a.mpk")), names: "--demo-noise NaN".into() },
-        Case { args: train(&["--demo-noise", "-0.5"], &out("a.mpk")), names: "--demo-noise -0.5".into() },
-        Case { args: train(&["--keep-optimizer"], &out("a.mpk")), names: "--keep-optimizer".into() },
-        Case { args: train(&["--eval-episodes", "0"], &out("a.mpk")), names: "eval_episodes 0".into() },
-        Case { args: train(&["--eval-episodes", "101"], &out("a.mpk")), names: "eval_episodes 101".into() },
-        Case { args: train(&["--init", &folder], &out("a.mpk")), names: "folder.mpk is a folder".into() },
-        Case { args: train(&["--init", &out("missing.mpk")], &out("a.mpk")), names: "missing.mpk not found".into() },
-        Case { args: strings(&["train", "--robot", "kuka", "--steps", "10"]), names: "unknown robot 'kuka'".into() },
-        case(&["eval", "--model", &folder], "folder.mpk is a folder, not a regular file"),
-        case(&["eval", "--model", &fifo], "fifo.mpk is a FIFO, not a regular file"),
-        case(&["eval", "--model", &out("missing.mpk")], "missing.mpk: not found"),
-        case(&["eval", "--model", &existing], "existing.mpk: not a pegrl checkpoint"),
-        case(&["eval", "--policy", "scripted", "--episodes", "0"], "0 evaluation episodes"),
-        case(&["eval", "--policy", "scripted", "--episodes", "1000"], "1000 evaluation episodes"),
+        Case {
+            args: train(&[], &out("x.csv")),
+            names: "x.csv: must end in .mpk".into(),
+        },
+        Case {
+            args: train(&[], &out("x.buffer")),
+            names: "x.buffer: must end in .mpk".into(),
+        },
+        Case {
+            args: train(&[], &out("x.demos")),
+            names: "x.demos: must end in .mpk".into(),
+        },
+        Case {
+            args: train(&[], &format!("{d}/sub/")),
+            names: "sub/: is a folder".into(),
+        },
+        Case {
+            args: train(&[], &folder),
+            names: "folder.mpk: is a folder".into(),
+        },
+        Case {
+            args: train(&[], &out("x.best.mpk")),
+            names: "x.best.mpk: is the name".into(),
+        },
+        Case {
+            args: train(&[], "/proc/pegrl-no/x.mpk"),
+            names: "cannot write /proc/pegrl-no".into(),
+        },
+        Case {
+            args: train(&[], &existing),
+            names: "existing.mpk exists: pass --resume".into(),
+        },
+        Case {
+            args: train(&["--resume"], &out("never.mpk")),
+            names: "nothing to resume: ".into(),
+        },
+        Case {
+            args: train(&["--demos", "18446744073709551615"], &out("a.mpk")),
+            names: "--demos 18446744073709551615 exceeds".into(),
+        },
+        Case {
+            args: train(&["--demos", "1000000000"], &out("a.mpk")),
+            names: "--demos 1000000000 exceeds".into(),
+        },
+        Case {
+            args: train(&["--demo-noise", "1e30"], &out("a.mpk")),
+            names: "--demo-noise 1000000000000000000000000000000 must be".into(),
+        },
+        Case {
+            args: train(&["--demo-noise", "NaN"], &out("a.mpk")),
+            names: "--demo-noise NaN".into(),
+        },
+        Case {
+            args: train(&["--demo-noise=-0.5"], &out("a.mpk")),
+            names: "--demo-noise -0.5".into(),
+        },
+        Case {
+            args: train(&["--keep-optimizer"], &out("a.mpk")),
+            names: "--keep-optimizer".into(),
+        },
+        Case {
+            args: train(&["--eval-episodes", "0"], &out("a.mpk")),
+            names: "eval_episodes 0".into(),
+        },
+        Case {
+            args: train(&["--eval-episodes", "101"], &out("a.mpk")),
+            names: "eval_episodes 101".into(),
+        },
+        Case {
+            args: train(&["--init", &folder], &out("a.mpk")),
+            names: "folder.mpk is a folder".into(),
+        },
+        Case {
+            args: train(&["--init", &out("missing.mpk")], &out("a.mpk")),
+            names: "missing.mpk not found".into(),
+        },
+        Case {
+            args: strings(&["train", "--robot", "kuka", "--steps", "10"]),
+            names: "unknown robot 'kuka'".into(),
+        },
+        case(
+            &["eval", "--model", &folder],
+            "folder.mpk is a folder, not a regular file",
+        ),
+        case(
+            &["eval", "--model", &fifo],
+            "fifo.mpk is a FIFO, not a regular file",
+        ),
+        case(
+            &["eval", "--model", &out("missing.mpk")],
+            "missing.mpk: not found",
+        ),
+        case(
+            &["eval", "--model", &existing],
+            "existing.mpk: not a pegrl checkpoint",
+        ),
+        case(
+            &["eval", "--policy", "scripted", "--episodes", "0"],
+            "0 evaluation episodes",
+        ),
+        case(
+            &["eval", "--policy", "scripted", "--episodes", "1000"],
+            "1000 evaluation episodes",
+        ),
         case(&["bench", "--train-steps", "0"], "--train-steps 0"),
+        case(
+            &["train", "--robot", "ur5e", "--steps", "many"],
+            "invalid value 'many' for '--steps <STEPS>'",
+        ),
+        case(
+            &["eval", "--policy", "best"],
+            "invalid value 'best' for '--policy <POLICY>'",
+        ),
         case(&["bench", "--gradient-steps", "0"], "--gradient-steps 0"),
         case(&["bench", "--env-steps", "0"], "--env-steps 0"),
-        case(&["trace", "--policy", "scripted", "--start", "100"], "evaluation start 100"),
+        case(
+            &["trace", "--policy", "scripted", "--start", "100"],
+            "evaluation start 100",
+        ),
     ];
     let f = |x: f64| toml::Value::Float(x);
-    task_case("hole.clearance", f(0.03), "hole.clearance = 0.03 must be smaller than peg.diameter = 0.02", &mut cases);
-    task_case("start.height", toml::Value::Array(vec![f(0.02), f(1e300)]), "start.height[1] = 1e300 m exceeds", &mut cases);
-    task_case("start.off_axis", f(1e300), "start.off_axis = 1e300 m exceeds", &mut cases);
-    task_case("hole.sides", toml::Value::Integer(1_000_000), "hole.sides = 1000000 exceeds", &mut cases);
-    task_case("physics.substeps", toml::Value::Integer(100_000_000), "physics.substeps = 100000000 exceeds", &mut cases);
+    task_case(
+        "hole.clearance",
+        f(0.03),
+        "hole.clearance = 0.03 must be smaller than peg.diameter = 0.02",
+        &mut cases,
+    );
+    task_case(
+        "start.height",
+        toml::Value::Array(vec![f(0.02), f(1e300)]),
+        "start.height[1] = 1e300 m exceeds",
+        &mut cases,
+    );
+    task_case(
+        "start.off_axis",
+        f(1e300),
+        "start.off_axis = 1e300 m exceeds",
+        &mut cases,
+    );
+    task_case(
+        "hole.sides",
+        toml::Value::Integer(1_000_000),
+        "hole.sides = 1000000 exceeds",
+        &mut cases,
+    );
+    task_case(
+        "physics.substeps",
+        toml::Value::Integer(100_000_000),
+        "physics.substeps = 100000000 exceeds",
+        &mut cases,
+    );
     task = with_leaf(&task, "physics.control_hz", Some(f(1e9)));
     let p = write(dir, "task-hz.toml", &task);
-    cases.push(case(&["eval", "--policy", "scripted", "--task", &p.display().to_string()], "physics.control_hz = 1000000000 exceeds"));
+    cases.push(case(
+        &[
+            "eval",
+            "--policy",
+            "scripted",
+            "--task",
+            &p.display().to_string(),
+        ],
+        "physics.control_hz = 1000000000 exceeds",
+    ));
     let sac = |text: &str, names: &str, cases: &mut Vec<Case>| {
         let p = dir.join(format!("sac-{}.toml", cases.len()));
         std::fs::write(&p, text).unwrap();
-        cases.push(Case { args: train(&["--config", &p.display().to_string()], &out("b.mpk")), names: names.into() });
+        cases.push(Case {
+            args: train(&["--config", &p.display().to_string()], &out("b.mpk")),
+            names: names.into(),
+        });
     };
-    sac("batch_size = 100000000000\nbuffer_size = 100000000000\n", "buffer_size = 100000000000 exceeds", &mut cases);
-    sac("actor_hidden = [100000000, 64]\n", "actor_hidden = [100000000, 64]: width 100000000 exceeds", &mut cases);
-    sac("critic_hidden = [4096, 4096, 4096]\n", "critic [4096, 4096, 4096] have 67418900 parameters", &mut cases);
-    sac("actor_lr = 1e400\n", "actor_lr = inf is not a finite number", &mut cases);
+    sac(
+        "batch_size = 100000000000\nbuffer_size = 100000000000\n",
+        "buffer_size = 100000000000 exceeds",
+        &mut cases,
+    );
+    sac(
+        "actor_hidden = [100000000, 64]\n",
+        "actor_hidden = [100000000, 64]: width 100000000 exceeds",
+        &mut cases,
+    );
+    sac(
+        "critic_hidden = [4096, 4096, 4096]\n",
+        "critic [4096, 4096, 4096] have 67418900 parameters",
+        &mut cases,
+    );
+    sac(
+        "actor_lr = 1e400\n",
+        "invalid floating-point number (line 1: `actor_lr = 1e400`)",
+        &mut cases,
+    );
     cases
 }
 
@@ -243,17 +417,46 @@ fn every_bad_input_is_one_line_naming_it_and_exit_2() {
     let dir = tmp_dir("bad-input");
     let sac_cmd = |p: &Path| {
         let o = dir.join("never.mpk").display().to_string();
-        strings(&["train", "--robot", "ur5e", "--steps", "10", "--quiet", "--out", &o, "--config", &p.display().to_string()])
+        strings(&[
+            "train",
+            "--robot",
+            "ur5e",
+            "--steps",
+            "10",
+            "--quiet",
+            "--out",
+            &o,
+            "--config",
+            &p.display().to_string(),
+        ])
     };
     let task_cmd = |p: &Path| {
-        strings(&["eval", "--policy", "scripted", "--episodes", "1", "--task", &p.display().to_string()])
+        strings(&[
+            "eval",
+            "--policy",
+            "scripted",
+            "--episodes",
+            "1",
+            "--task",
+            &p.display().to_string(),
+        ])
     };
     let mut cases = generated(&dir, "task.toml", &BOUNDED_TASK, true, &task_cmd);
     cases.extend(generated(&dir, "sac.toml", &BOUNDED_SAC, false, &sac_cmd));
     cases.extend(handwritten(&dir));
     let failures = check_all(&cases);
-    eprintln!("{} bad inputs tried, {} failed", cases.len(), failures.len());
-    assert!(failures.is_empty(), "{} of {} cases:\n{}", failures.len(), cases.len(), failures.join("\n"));
+    eprintln!(
+        "{} bad inputs tried, {} failed",
+        cases.len(),
+        failures.len()
+    );
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
 }
 
 /// A trained run's files, damaged in every way a resume or a load must refuse.
@@ -285,13 +488,17 @@ fn damaged_runs_and_checkpoints_are_refused_naming_the_part() {
                 None => a.extend(strings(pair)),
             }
         }
-        Case { args: a, names: String::new() }
+        Case {
+            args: a,
+            names: String::new(),
+        }
     };
     let with = |mut c: Case, names: &str| {
         c.names = names.into();
         c
     };
-    let remove = |ext: &'static str| move |p: &Path| std::fs::remove_file(p.with_extension(ext)).unwrap();
+    let remove =
+        |ext: &'static str| move |p: &Path| std::fs::remove_file(p.with_extension(ext)).unwrap();
     let mut task = shipped("task.toml");
     task = with_leaf(&task, "physics.substeps", Some(toml::Value::Integer(20)));
     let task20 = write(&dir, "task20.toml", &task);
@@ -310,15 +517,50 @@ fn damaged_runs_and_checkpoints_are_refused_naming_the_part() {
         std::fs::write(p, b).unwrap();
     };
     let cases = vec![
-        with(resume(&copy("robot", &|_| {}), &["--robot", "panda"]), "was trained on 'ur5e', not 'panda' (pass --accept-changes"),
-        with(resume(&copy("task", &|_| {}), &["--task", &task20.display().to_string()]), "physics.substeps: 10 stored, 20 given"),
-        with(resume(&copy("nobuf", &remove("buffer")), &[]), "run.buffer is missing"),
-        with(resume(&copy("nodemos", &remove("demos")), &[]), "run.demos is missing"),
-        with(resume(&copy("nocsv", &remove("csv")), &[]), "run.csv is missing"),
-        with(resume(&other, &[]), "run.buffer does not match the checkpoint"),
+        with(
+            resume(&copy("robot", &|_| {}), &["--robot", "panda"]),
+            "was trained on 'ur5e', not 'panda' (pass --accept-changes",
+        ),
+        with(
+            resume(
+                &copy("task", &|_| {}),
+                &["--task", &task20.display().to_string()],
+            ),
+            "physics.substeps: 10 stored, 20 given",
+        ),
+        with(
+            resume(&copy("nobuf", &remove("buffer")), &[]),
+            "run.buffer is missing",
+        ),
+        with(
+            resume(&copy("nodemos", &remove("demos")), &[]),
+            "run.demos is missing",
+        ),
+        with(
+            resume(&copy("nocsv", &remove("csv")), &[]),
+            "run.csv is missing",
+        ),
+        with(
+            resume(&other, &[]),
+            "run.buffer does not match the checkpoint",
+        ),
         with(resume(&copy("flip", &flip), &[]), "checksum mismatch"),
-        case(&["eval", "--model", &copy("append", &append).display().to_string()], "4 unexpected bytes after the checksum"),
-        case(&["eval", "--model", &copy("flip2", &flip).display().to_string()], "checksum mismatch"),
+        case(
+            &[
+                "eval",
+                "--model",
+                &copy("append", &append).display().to_string(),
+            ],
+            "4 unexpected bytes after the checksum",
+        ),
+        case(
+            &[
+                "eval",
+                "--model",
+                &copy("flip2", &flip).display().to_string(),
+            ],
+            "checksum mismatch",
+        ),
     ];
     let failures = check_all(&cases);
     assert!(failures.is_empty(), "{}", failures.join("\n"));
@@ -326,4 +568,47 @@ fn damaged_runs_and_checkpoints_are_refused_naming_the_part() {
     let run = copy("intact", &|_| {});
     let o = pegrl().args(&resume(&run, &[]).args).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Robot profiles are chosen by name, so their bad values are checked through the library:
+/// NaN `home`, infinite `mount_pos`, a joint listed twice (which once surfaced as "the
+/// flange z axis must point down").
+#[test]
+fn robot_profiles_refuse_non_finite_values_and_repeated_joints() {
+    let dir = tmp_dir("profile");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let base: toml::Table = std::fs::read_to_string(root.join("configs/robots/ur5e.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let model = toml::Value::String(root.join("models/ur5e.xml").display().to_string());
+    let base = with_leaf(&base, "model", Some(model));
+    let joints = base["joints"].as_array().unwrap().clone();
+    let mut twice = joints.clone();
+    twice[1] = twice[0].clone();
+    for (key, value, names) in [
+        (
+            "home[2]",
+            toml::Value::Float(f64::NAN),
+            "home[2] = NaN is not a finite number",
+        ),
+        (
+            "mount_pos[0]",
+            toml::Value::Float(f64::INFINITY),
+            "mount_pos[0] = inf is not a finite number",
+        ),
+        (
+            "joints",
+            toml::Value::Array(twice),
+            "joints lists 'shoulder_pan' twice",
+        ),
+    ] {
+        let p = write(&dir, "robot.toml", &with_leaf(&base, key, Some(value)));
+        let err = pegrl::config::RobotProfile::load(&p)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(names), "{key}: {err}");
+    }
+    let p = write(&dir, "robot.toml", &base);
+    pegrl::config::RobotProfile::load(&p).unwrap();
 }

@@ -18,10 +18,6 @@ pub fn pegrl() -> Command {
     c
 }
 
-pub fn run(args: &[&str]) -> Output {
-    pegrl().args(args).output().expect("run pegrl")
-}
-
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).trim_end().to_string()
 }

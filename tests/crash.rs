@@ -39,9 +39,10 @@ fn signal(child: &Child, name: &str) {
 }
 
 fn has_partial(dir: &Path) -> bool {
-    std::fs::read_dir(dir).unwrap().flatten().any(|e| {
-        e.file_name().to_string_lossy().ends_with(".partial")
-    })
+    std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .any(|e| e.file_name().to_string_lossy().ends_with(".partial"))
 }
 
 /// Kill `child` after `delay`, or as soon as a checkpoint file is being written when `delay`
@@ -139,7 +140,9 @@ fn killed_at_random_moments_it_resumes_from_a_consistent_set() {
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
     assert!(
-        !names.iter().any(|n| n.contains("partial") || n.ends_with(".prev") || n.ends_with(".lock")),
+        !names
+            .iter()
+            .any(|n| n.contains("partial") || n.ends_with(".prev") || n.ends_with(".lock")),
         "{names:?}"
     );
 }
@@ -152,7 +155,7 @@ fn a_second_run_is_refused_and_sigint_leaves_a_resumable_set() {
     let config = tiny_sac(&dir);
     let out = dir.join("run.mpk");
     let args = tiny_train_args(&out, &config, 100_000, 200);
-    let mut first = spawn(&args);
+    let first = spawn(&args);
     let lock = out.with_extension("lock");
     let t0 = Instant::now();
     while !std::fs::read_to_string(&lock).is_ok_and(|t| t.trim() == first.id().to_string()) {
@@ -163,7 +166,13 @@ fn a_second_run_is_refused_and_sigint_leaves_a_resumable_set() {
     let err = stderr(&second);
     assert_eq!(second.status.code(), Some(2), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.contains(&format!("run.mpk is in use by another training (pid {})", first.id())), "{err}");
+    assert!(
+        err.contains(&format!(
+            "run.mpk is in use by another training (pid {})",
+            first.id()
+        )),
+        "{err}"
+    );
 
     // Past the first checkpoint, stop it.
     while !out.exists() {
@@ -179,7 +188,10 @@ fn a_second_run_is_refused_and_sigint_leaves_a_resumable_set() {
     assert!(err.contains("--resume"), "{err}");
     let step = assert_consistent(&out);
     let resume_cmd = err.split("continue with: ").nth(1).unwrap();
-    assert!(resume_cmd.contains(&out.display().to_string()), "{resume_cmd}");
+    assert!(
+        resume_cmd.contains(&out.display().to_string()),
+        "{resume_cmd}"
+    );
 
     // It continues from that step, as the line says.
     let mut resumed = tiny_train_args(&out, &config, step + 100, 200);
@@ -190,15 +202,16 @@ fn a_second_run_is_refused_and_sigint_leaves_a_resumable_set() {
     assert_log_never_repeats(&out.with_extension("csv"));
 }
 
-/// `actor_lr = 1e30` (issue 13, item 6): the run stops at the update that went non-finite,
-/// exits 3, says which quantity and which checkpoint is kept; that checkpoint evaluates.
+/// A critic learning rate of 1e30 (issue 13, item 6, there with the actor's: its weights
+/// then grow huge but stay finite in a short run): the run stops at the update that went
+/// non-finite, exits 3, says which quantity and which checkpoint is kept; that one evaluates.
 #[test]
 fn a_diverging_run_stops_and_keeps_the_last_good_checkpoint() {
     let dir = tmp_dir("nan");
     let config = dir.join("diverge.toml");
     std::fs::write(
         &config,
-        format!("{}actor_lr = 1e30\n", crate::cli_support::TINY_SAC),
+        format!("{}critic_lr = 1e30\n", crate::cli_support::TINY_SAC),
     )
     .unwrap();
     let out = dir.join("run.mpk");
@@ -220,7 +233,13 @@ fn a_diverging_run_stops_and_keeps_the_last_good_checkpoint() {
         .unwrap();
     assert!(kept < step, "kept {kept}, diverged at {step}");
     let e = pegrl()
-        .args(["eval", "--model", &out.display().to_string(), "--episodes", "1"])
+        .args([
+            "eval",
+            "--model",
+            &out.display().to_string(),
+            "--episodes",
+            "1",
+        ])
         .output()
         .unwrap();
     assert!(e.status.success(), "{}", stderr(&e));
@@ -231,12 +250,11 @@ fn a_diverging_run_stops_and_keeps_the_last_good_checkpoint() {
 #[test]
 fn mujoco_warnings_stay_out_of_the_terminal_and_the_working_directory() {
     let dir = tmp_dir("mjlog");
-    let task_text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/task.toml"),
-    )
-    .unwrap()
-    .replace("control_hz = 60.0", "control_hz = 2.0")
-    .replace("substeps = 10 ", "substeps = 1 ");
+    let task_text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/task.toml"))
+            .unwrap()
+            .replace("control_hz = 60.0", "control_hz = 2.0")
+            .replace("substeps = 10 ", "substeps = 1 ");
     let task = dir.join("unstable.toml");
     std::fs::write(&task, task_text).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_pegrl"))
@@ -267,9 +285,14 @@ fn a_set_cut_between_its_renames_restores_the_buffer_its_checkpoint_names() {
     use pegrl::study::run_files::SetState;
 
     let dir = tmp_dir("windows");
-    let agent =
-        SacAgent::<Backend>::new(crate::sac_agent::small_config(), 3, 2, 1, &Default::default())
-            .unwrap();
+    let agent = SacAgent::<Backend>::new(
+        crate::sac_agent::small_config(),
+        3,
+        2,
+        1,
+        &Default::default(),
+    )
+    .unwrap();
     let mut buffer = ReplayBuffer::new(100, 3, 2).unwrap();
     let demos = ReplayBuffer::new(10, 3, 2).unwrap();
     let save = |name: &str, buffer: &ReplayBuffer, steps: u64| {
@@ -282,7 +305,14 @@ fn a_set_cut_between_its_renames_restores_the_buffer_its_checkpoint_names() {
             task_config: String::new(),
         };
         files
-            .save_set(&agent, &info, buffer, &demos, Some(5), &mut SetState::default())
+            .save_set(
+                &agent,
+                &info,
+                buffer,
+                &demos,
+                Some(5),
+                &mut SetState::default(),
+            )
             .unwrap();
         files
     };
@@ -314,9 +344,14 @@ fn a_set_cut_between_its_renames_restores_the_buffer_its_checkpoint_names() {
         if new_in_place {
             std::fs::copy(&new.buffer, &files.buffer).unwrap();
         }
-        let restored = files.restore(&read_meta(&files.out).unwrap(), (3, 2)).unwrap();
+        let restored = files
+            .restore(&read_meta(&files.out).unwrap(), (3, 2))
+            .unwrap();
         assert_eq!(restored.buffer.len(), 10, "{case}");
         assert!(!d.join("run.buffer.prev").exists(), "{case}");
-        assert_eq!(std::fs::read(&files.buffer).unwrap(), std::fs::read(&old.buffer).unwrap());
+        assert_eq!(
+            std::fs::read(&files.buffer).unwrap(),
+            std::fs::read(&old.buffer).unwrap()
+        );
     }
 }

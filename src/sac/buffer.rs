@@ -404,7 +404,10 @@ mod tests {
         let mut nan = bytes.clone();
         nan[reward_of(2)..reward_of(2) + 4].copy_from_slice(&f32::NAN.to_le_bytes());
         let err = ReplayBuffer::from_bytes(&nan).unwrap_err().to_string();
-        assert!(err.contains("the reward of transition 2 is not finite"), "{err}");
+        assert!(
+            err.contains("the reward of transition 2 is not finite"),
+            "{err}"
+        );
         let mut huge = bytes.clone();
         huge[8..16].copy_from_slice(&1_000_000_000_000_000u64.to_le_bytes());
         let err = ReplayBuffer::from_bytes(&huge).unwrap_err().to_string();

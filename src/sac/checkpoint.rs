@@ -399,8 +399,7 @@ fn check_sizes(path: &Path, meta: &CheckpointMeta, options: &LoadOptions) -> Res
             ),
         ));
     }
-    if meta.sac.actor_hidden != meta.actor_hidden || meta.sac.critic_hidden != meta.critic_hidden
-    {
+    if meta.sac.actor_hidden != meta.actor_hidden || meta.sac.critic_hidden != meta.critic_hidden {
         return Err(ckpt_err(path, "inconsistent network sizes in metadata"));
     }
     Ok(())
@@ -421,6 +420,19 @@ pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
 /// Validate the file's layout: the record, then (version 2) the trailer whose digest must
 /// match, then nothing. Returns the record's length and the metadata.
 fn split_checkpoint(path: &Path, bytes: &[u8]) -> Result<(usize, CheckpointMeta)> {
+    // A file that ends in a trailer is checked against it first: damage inside the record
+    // can change where the decoder thinks the record ends, and must still read as damage.
+    let signed =
+        bytes.len() >= TRAILER_LEN && bytes[bytes.len() - TRAILER_LEN..][..8] == TRAILER_MAGIC[..];
+    if signed {
+        let (record, trailer) = bytes.split_at(bytes.len() - TRAILER_LEN);
+        if durable::sha256(record)[..] != trailer[8..] {
+            return Err(ckpt_err(
+                path,
+                "checksum mismatch: the file was damaged after it was written",
+            ));
+        }
+    }
     let mut de = rmp_serde::Deserializer::new(std::io::Cursor::new(bytes));
     let head = Head::deserialize(&mut de).map_err(|e| {
         ckpt_err(

@@ -99,11 +99,11 @@ impl SacConfig {
             path: origin.to_path_buf(),
             message,
         };
-        let value: toml::Table = toml::from_str(text).map_err(|e| config_err(e.message().to_string()))?;
+        let message = |e: toml::de::Error| config_err(crate::config::toml_message(text, &e));
+        let value: toml::Table = toml::from_str(text).map_err(message)?;
         crate::config::check_finite(&value).map_err(config_err)?;
-        let config: Self = value
-            .try_into()
-            .map_err(|e: toml::de::Error| config_err(e.message().to_string()))?;
+        // From the text again, not the table: errors then carry the line they come from.
+        let config: Self = toml::from_str(text).map_err(message)?;
         config.validate().map_err(|message| Error::Config {
             path: origin.to_path_buf(),
             message,
@@ -213,7 +213,11 @@ impl SacConfig {
     /// The documented upper bounds of every size.
     fn validate_bounds(&self) -> std::result::Result<(), String> {
         let sizes = [
-            ("buffer_size", self.buffer_size, crate::sac::buffer::MAX_TRANSITIONS),
+            (
+                "buffer_size",
+                self.buffer_size,
+                crate::sac::buffer::MAX_TRANSITIONS,
+            ),
             ("batch_size", self.batch_size, MAX_BATCH_SIZE),
             ("gradient_steps", self.gradient_steps, MAX_GRADIENT_STEPS),
         ];
@@ -266,9 +270,12 @@ mod tests {
         assert!(SacConfig::from_toml_str("nonsense = 1", p).is_err());
         assert!(SacConfig::from_toml_str("batch_size = \"x\"", p).is_err());
         for (text, named) in [
-            ("actor_lr = nan", "actor_lr = nan"),
-            ("tau = inf", "tau = inf"),
-            ("batch_size = 100000000000\nbuffer_size = 100000000000", "exceeds its upper bound"),
+            ("actor_lr = nan", "actor_lr = NaN is not a finite number"),
+            ("tau = inf", "tau = inf is not a finite number"),
+            (
+                "batch_size = 100000000000\nbuffer_size = 100000000000",
+                "exceeds its upper bound",
+            ),
             ("actor_hidden = [100000000, 64]", "width 100000000 exceeds"),
         ] {
             let err = SacConfig::from_toml_str(text, p).unwrap_err().to_string();

@@ -78,7 +78,10 @@ impl Physics {
             path: path.clone(),
             message: format!(
                 "with the task's scene: {}",
-                e.to_string().split_whitespace().collect::<Vec<_>>().join(" ")
+                e.to_string()
+                    .split_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ")
             ),
         })?;
         let model = Box::new(model);

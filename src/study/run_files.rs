@@ -50,7 +50,10 @@ impl RunFiles {
     /// of its own files, and any existing file of the set that is not a regular file.
     pub fn new(out: &Path, log: Option<PathBuf>) -> Result<Self> {
         if out.as_os_str().to_string_lossy().ends_with('/') || out.is_dir() {
-            return Err(invalid_out(out, "is a folder; give a file such as <folder>/run.mpk"));
+            return Err(invalid_out(
+                out,
+                "is a folder; give a file such as <folder>/run.mpk",
+            ));
         }
         let name = out.file_name().map(|n| n.to_string_lossy().into_owned());
         let name = name.unwrap_or_default();
@@ -180,12 +183,13 @@ impl RunFiles {
             demos: demos_digest.clone(),
             log_bytes,
         };
-        let (mpk, _meta) = agent
-            .encode(info, Some(companions))
-            .map_err(|message| Error::Checkpoint {
-                path: self.out.clone(),
-                message,
-            })?;
+        let (mpk, _meta) =
+            agent
+                .encode(info, Some(companions))
+                .map_err(|message| Error::Checkpoint {
+                    path: self.out.clone(),
+                    message,
+                })?;
         let mut parts = vec![Part {
             target: &self.buffer,
             bytes: buffer_bytes,

@@ -319,7 +319,9 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
         return Err(Error::Invalid("resume and init cannot be combined".into()));
     }
     if opts.resume && opts.out.is_none() {
-        return Err(Error::Invalid("resume needs the checkpoint path (out)".into()));
+        return Err(Error::Invalid(
+            "resume needs the checkpoint path (out)".into(),
+        ));
     }
     if opts.keep_optimizer && opts.init.is_none() {
         return Err(Error::Invalid(
@@ -397,7 +399,11 @@ fn first_difference(stored: &str, given: &str) -> Option<String> {
             (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
                 let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
                 keys.into_iter().find_map(|k| {
-                    let path = if key.is_empty() { k.clone() } else { format!("{key}.{k}") };
+                    let path = if key.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{key}.{k}")
+                    };
                     walk(&path, x.get(k), y.get(k))
                 })
             }
@@ -474,17 +480,32 @@ fn load_start(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions) ->
             let (mut agent, meta) = load(out, true)?;
             agent.set_learning_config(merge_sizes(config, &meta.sac))?;
             let step = meta.env_steps;
-            Ok(Start { agent, step, warmup: false, meta: Some(meta) })
+            Ok(Start {
+                agent,
+                step,
+                warmup: false,
+                meta: Some(meta),
+            })
         }
         (_, _, Some(init)) => {
             let (mut agent, _meta) = load(init, opts.keep_optimizer)?;
             agent.set_learning_config(merge_sizes(config, agent.config()))?;
-            Ok(Start { agent, step: 0, warmup: false, meta: None })
+            Ok(Start {
+                agent,
+                step: 0,
+                warmup: false,
+                meta: None,
+            })
         }
         _ => {
             let agent =
                 SacAgent::<Backend>::new(config.clone(), obs_size, act_size, opts.seed, &device)?;
-            Ok(Start { agent, step: 0, warmup: true, meta: None })
+            Ok(Start {
+                agent,
+                step: 0,
+                warmup: true,
+                meta: None,
+            })
         }
     }
 }
@@ -511,20 +532,32 @@ impl<'a> Run<'a> {
         files: Option<RunFiles>,
     ) -> Result<Self> {
         let sizes = (env.observation_size(), env.action_size());
-        let Start { mut agent, step: start_step, warmup, meta } = load_start(env, config, opts)?;
+        let Start {
+            mut agent,
+            step: start_step,
+            warmup,
+            meta,
+        } = load_start(env, config, opts)?;
         let cfg = agent.config().clone();
         // Reseed from seed and step so a resumed run does not replay the first run's noise.
         let rng =
             StdRng::seed_from_u64(opts.seed.wrapping_mul(0x9E37_79B9).wrapping_add(start_step));
         agent.reseed(opts.seed.wrapping_add(start_step).wrapping_add(1));
-        let capacity = cfg.buffer_size.min(opts.steps.max(1) as usize).max(cfg.batch_size);
+        let capacity = cfg
+            .buffer_size
+            .min(opts.steps.max(1) as usize)
+            .max(cfg.batch_size);
         let restored = match (&files, &meta) {
             (Some(f), Some(meta)) => Some(f.restore(meta, sizes)?),
             _ => None,
         };
         let (buffer, demos, set_state) = match restored {
             Some(r) => (r.buffer.resized(capacity)?, r.demos, r.state),
-            None => (ReplayBuffer::new(capacity, sizes.0, sizes.1)?, None, SetState::default()),
+            None => (
+                ReplayBuffer::new(capacity, sizes.0, sizes.1)?,
+                None,
+                SetState::default(),
+            ),
         };
         // Demonstrations live apart so that they are never overwritten and can be cloned.
         let demos = match demos {
@@ -537,7 +570,11 @@ impl<'a> Run<'a> {
         };
         let log = match &files {
             Some(f) => Some(CsvLog::open(&f.log, opts.resume)?),
-            None => opts.log.as_deref().map(|p| CsvLog::open(p, opts.resume)).transpose()?,
+            None => opts
+                .log
+                .as_deref()
+                .map(|p| CsvLog::open(p, opts.resume))
+                .transpose()?,
         };
         let best = match &files {
             Some(f) if opts.resume && f.best_json.is_file() => Some(read_best(&f.best_json)?),
@@ -766,9 +803,11 @@ impl<'a> Run<'a> {
             self.recent.pop_front();
         }
         let sps = self.steps_per_second(step);
-        let (c, a, al) = self.last.map_or((f32::NAN, f32::NAN, self.agent.alpha()), |u| {
-            (u.critic_loss, u.actor_loss, u.alpha)
-        });
+        let (c, a, al) = self
+            .last
+            .map_or((f32::NAN, f32::NAN, self.agent.alpha()), |u| {
+                (u.critic_loss, u.actor_loss, u.alpha)
+            });
         if let Some(log) = self.log.as_mut() {
             log.line(&format!(
                 "episode,{step},{},{:.4},{},{},{},{c:.6},{a:.6},{al:.6},{sps:.1},,,",
@@ -779,7 +818,12 @@ impl<'a> Run<'a> {
                 outcome_name(s.outcome)
             ))?;
             if let Some((count, first)) = crate::sim::mjlog::take_warnings() {
-                log.note("warning", step, self.episodes, &format!("MuJoCo warned {count} times; first: {first}"))?;
+                log.note(
+                    "warning",
+                    step,
+                    self.episodes,
+                    &format!("MuJoCo warned {count} times; first: {first}"),
+                )?;
             }
         }
         let n = self.recent.len() as f64;
@@ -801,13 +845,22 @@ impl<'a> Run<'a> {
     }
 
     fn periodic_eval(&mut self, env: &mut dyn Environment, step: u64, sps: f64) -> Result<()> {
-        let report = evaluate(env, &mut Deterministic(&mut self.agent), self.opts.eval_episodes)?;
+        let report = evaluate(
+            env,
+            &mut Deterministic(&mut self.agent),
+            self.opts.eval_episodes,
+        )?;
         log_eval(self.log.as_mut(), "eval", step, self.episodes, &report, sps)?;
         self.evaluations.push((step, report));
         self.validate_and_keep_best(env, step, sps)
     }
 
-    fn validate_and_keep_best(&mut self, env: &mut dyn Environment, step: u64, sps: f64) -> Result<()> {
+    fn validate_and_keep_best(
+        &mut self,
+        env: &mut dyn Environment,
+        step: u64,
+        sps: f64,
+    ) -> Result<()> {
         let Some(files) = self.files.as_ref().filter(|_| self.opts.keep_best) else {
             return Ok(());
         };
@@ -835,21 +888,24 @@ impl<'a> Run<'a> {
 
     /// Write the checkpoint set at `step`, refusing a non-finite agent.
     fn write_set(&mut self, step: u64) -> Result<()> {
-        let Some(files) = &self.files else {
+        if self.files.is_none() {
             return Ok(());
-        };
+        }
         if let Some(name) = self.agent.non_finite() {
             return Err(self.diverged(step, format!("{name} is not finite")));
         }
         let log_bytes = self.log.as_mut().map(CsvLog::sync).transpose()?;
-        files.save_set(
-            &self.agent,
-            &self.info(step),
-            &self.buffer,
-            &self.demos,
-            log_bytes,
-            &mut self.set_state,
-        )?;
+        let info = self.info(step);
+        if let Some(files) = &self.files {
+            files.save_set(
+                &self.agent,
+                &info,
+                &self.buffer,
+                &self.demos,
+                log_bytes,
+                &mut self.set_state,
+            )?;
+        }
         self.last_saved = Some(step);
         Ok(())
     }
@@ -900,8 +956,19 @@ impl<'a> Run<'a> {
         }
         let elapsed = self.started.elapsed().as_secs_f64().max(1e-9);
         let sps = self.run_steps as f64 / elapsed;
-        let final_eval = evaluate(env, &mut Deterministic(&mut self.agent), self.opts.eval_episodes)?;
-        log_eval(self.log.as_mut(), "eval", end_step, self.episodes, &final_eval, sps)?;
+        let final_eval = evaluate(
+            env,
+            &mut Deterministic(&mut self.agent),
+            self.opts.eval_episodes,
+        )?;
+        log_eval(
+            self.log.as_mut(),
+            "eval",
+            end_step,
+            self.episodes,
+            &final_eval,
+            sps,
+        )?;
         self.validate_and_keep_best(env, end_step, sps)?;
         // Written even if the last step wrote one: the final rows are logged after it.
         self.write_set(end_step)?;
@@ -937,7 +1004,10 @@ struct Episode {
 fn non_finite_loss(stats: &UpdateStats, critic_only: bool) -> Option<String> {
     let losses = [
         ("critic loss", stats.critic_loss),
-        ("actor loss", if critic_only { 0.0 } else { stats.actor_loss }),
+        (
+            "actor loss",
+            if critic_only { 0.0 } else { stats.actor_loss },
+        ),
         ("entropy coefficient loss", stats.entropy_coef_loss),
         ("entropy coefficient α", stats.alpha),
     ];
@@ -1043,7 +1113,7 @@ mod tests {
         let c = "[physics]\nsubsteps = 10\nfriction = 0.5\n";
         assert_eq!(
             first_difference(a, c).as_deref(),
-            Some("peg: {mass = 0.1} stored, absent given")
+            Some("peg: { mass = 0.1 } stored, absent given")
         );
     }
 
