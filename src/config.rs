@@ -21,10 +21,13 @@ pub fn project_root() -> PathBuf {
     }
 }
 
-fn read(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|source| Error::Io {
+/// A config file's text. A folder or FIFO is refused before it is opened (reading a FIFO
+/// would wait forever for a writer).
+pub fn read(path: &Path) -> Result<String> {
+    let bytes = crate::durable::read_regular(path)?;
+    String::from_utf8(bytes).map_err(|e| Error::Config {
         path: path.to_path_buf(),
-        source,
+        message: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
     })
 }
 

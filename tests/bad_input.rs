@@ -299,6 +299,14 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             names: "unknown robot 'kuka'".into(),
         },
         case(
+            &["eval", "--policy", "scripted", "--task", &fifo],
+            "fifo.mpk is a FIFO, not a regular file",
+        ),
+        case(
+            &["eval", "--policy", "scripted", "--task", &d],
+            "is a folder, not a regular file",
+        ),
+        case(
             &["eval", "--model", &folder],
             "folder.mpk is a folder, not a regular file",
         ),

@@ -113,11 +113,7 @@ impl SacConfig {
 
     /// Read and validate a TOML file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_toml_str(&text, path)
+        Self::from_toml_str(&crate::config::read(path)?, path)
     }
 
     /// The config as TOML text (for logs and run folders).
