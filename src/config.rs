@@ -21,10 +21,13 @@ pub fn project_root() -> PathBuf {
     }
 }
 
-fn read(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|source| Error::Io {
+/// A config file's text. A folder or FIFO is refused before it is opened (reading a FIFO
+/// would wait forever for a writer).
+pub fn read(path: &Path) -> Result<String> {
+    let bytes = crate::durable::read_regular(path)?;
+    String::from_utf8(bytes).map_err(|e| Error::Config {
         path: path.to_path_buf(),
-        source,
+        message: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
     })
 }
 
@@ -39,11 +42,37 @@ fn parse_str<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T>
         path: path.to_path_buf(),
         message,
     };
-    let table: toml::Table = toml::from_str(text).map_err(|e| config_err(e.message().into()))?;
+    let table: toml::Table =
+        toml::from_str(text).map_err(|e| config_err(toml_message(text, &e)))?;
     check_finite(&table).map_err(config_err)?;
-    table
-        .try_into()
-        .map_err(|e: toml::de::Error| config_err(e.message().into()))
+    // From the text again, not the table: errors then carry the line they come from.
+    toml::from_str(text).map_err(|e| config_err(toml_message(text, &e)))
+}
+
+/// A TOML error on one line, with the line it points at (`invalid floating-point number
+/// (line 3: ``actor_lr = 1e400``)`), so the bad key is named even where the parser's message
+/// does not name it.
+pub fn toml_message(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    let Some(span) = e.span() else {
+        return message;
+    };
+    let line_no = text
+        .get(..span.start)
+        .map_or(0, |t| t.matches('\n').count())
+        + 1;
+    let line = text.lines().nth(line_no - 1).unwrap_or("").trim();
+    format!("{message} (line {line_no}: `{line}`)")
+}
+
+/// A number for a message: plain when short (`0.03`), in exponent form when not (`1e300`).
+pub fn show(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
 }
 
 /// The first float of `table` (at any depth) that is NaN or infinite, as an error naming its
@@ -564,13 +593,13 @@ impl TaskConfig {
             .map(|&d| ("controller.delta", d));
         for (name, v) in lengths.into_iter().chain(deltas) {
             check(v.abs() <= MAX_LENGTH, path, || {
-                format!("{name} = {v} m exceeds {MAX_LENGTH} m")
+                format!("{name} = {} m exceeds {MAX_LENGTH} m", show(v))
             })?;
         }
         check(self.physics.control_hz <= MAX_CONTROL_HZ, path, || {
             format!(
                 "physics.control_hz = {} exceeds {MAX_CONTROL_HZ}",
-                self.physics.control_hz
+                show(self.physics.control_hz)
             )
         })?;
         check(self.hole.clearance < self.peg.diameter, path, || {

@@ -198,7 +198,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         a
     };
     let mut task = shipped("task.toml");
-    let mut task_case = |key: &str, v: toml::Value, names: &str, cases: &mut Vec<Case>| {
+    let task_case = |key: &str, v: toml::Value, names: &str, cases: &mut Vec<Case>| {
         let p = write(
             dir,
             &format!("task-{key}.toml"),
@@ -271,7 +271,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             names: "--demo-noise NaN".into(),
         },
         Case {
-            args: train(&["--demo-noise", "-0.5"], &out("a.mpk")),
+            args: train(&["--demo-noise=-0.5"], &out("a.mpk")),
             names: "--demo-noise -0.5".into(),
         },
         Case {
@@ -299,6 +299,14 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             names: "unknown robot 'kuka'".into(),
         },
         case(
+            &["eval", "--policy", "scripted", "--task", &fifo],
+            "fifo.mpk is a FIFO, not a regular file",
+        ),
+        case(
+            &["eval", "--policy", "scripted", "--task", &d],
+            "is a folder, not a regular file",
+        ),
+        case(
             &["eval", "--model", &folder],
             "folder.mpk is a folder, not a regular file",
         ),
@@ -323,6 +331,14 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "1000 evaluation episodes",
         ),
         case(&["bench", "--train-steps", "0"], "--train-steps 0"),
+        case(
+            &["train", "--robot", "ur5e", "--steps", "many"],
+            "invalid value 'many' for '--steps <STEPS>'",
+        ),
+        case(
+            &["eval", "--policy", "best"],
+            "invalid value 'best' for '--policy <POLICY>'",
+        ),
         case(&["bench", "--gradient-steps", "0"], "--gradient-steps 0"),
         case(&["bench", "--env-steps", "0"], "--env-steps 0"),
         case(
@@ -398,7 +414,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
     );
     sac(
         "actor_lr = 1e400\n",
-        "actor_lr = inf is not a finite number",
+        "invalid floating-point number (line 1: `actor_lr = 1e400`)",
         &mut cases,
     );
     cases
@@ -560,4 +576,47 @@ fn damaged_runs_and_checkpoints_are_refused_naming_the_part() {
     let run = copy("intact", &|_| {});
     let o = pegrl().args(&resume(&run, &[]).args).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Robot profiles are chosen by name, so their bad values are checked through the library:
+/// NaN `home`, infinite `mount_pos`, a joint listed twice (which once surfaced as "the
+/// flange z axis must point down").
+#[test]
+fn robot_profiles_refuse_non_finite_values_and_repeated_joints() {
+    let dir = tmp_dir("profile");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let base: toml::Table = std::fs::read_to_string(root.join("configs/robots/ur5e.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let model = toml::Value::String(root.join("models/ur5e.xml").display().to_string());
+    let base = with_leaf(&base, "model", Some(model));
+    let joints = base["joints"].as_array().unwrap().clone();
+    let mut twice = joints.clone();
+    twice[1] = twice[0].clone();
+    for (key, value, names) in [
+        (
+            "home[2]",
+            toml::Value::Float(f64::NAN),
+            "home[2] = NaN is not a finite number",
+        ),
+        (
+            "mount_pos[0]",
+            toml::Value::Float(f64::INFINITY),
+            "mount_pos[0] = inf is not a finite number",
+        ),
+        (
+            "joints",
+            toml::Value::Array(twice),
+            "joints lists 'shoulder_pan' twice",
+        ),
+    ] {
+        let p = write(&dir, "robot.toml", &with_leaf(&base, key, Some(value)));
+        let err = pegrl::config::RobotProfile::load(&p)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(names), "{key}: {err}");
+    }
+    let p = write(&dir, "robot.toml", &base);
+    pegrl::config::RobotProfile::load(&p).unwrap();
 }

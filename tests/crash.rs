@@ -155,7 +155,7 @@ fn a_second_run_is_refused_and_sigint_leaves_a_resumable_set() {
     let config = tiny_sac(&dir);
     let out = dir.join("run.mpk");
     let args = tiny_train_args(&out, &config, 100_000, 200);
-    let mut first = spawn(&args);
+    let first = spawn(&args);
     let lock = out.with_extension("lock");
     let t0 = Instant::now();
     while !std::fs::read_to_string(&lock).is_ok_and(|t| t.trim() == first.id().to_string()) {
@@ -202,15 +202,16 @@ fn a_second_run_is_refused_and_sigint_leaves_a_resumable_set() {
     assert_log_never_repeats(&out.with_extension("csv"));
 }
 
-/// `actor_lr = 1e30` (issue 13, item 6): the run stops at the update that went non-finite,
-/// exits 3, says which quantity and which checkpoint is kept; that checkpoint evaluates.
+/// A critic learning rate of 1e30 (issue 13, item 6, there with the actor's: its weights
+/// then grow huge but stay finite in a short run): the run stops at the update that went
+/// non-finite, exits 3, says which quantity and which checkpoint is kept; that one evaluates.
 #[test]
 fn a_diverging_run_stops_and_keeps_the_last_good_checkpoint() {
     let dir = tmp_dir("nan");
     let config = dir.join("diverge.toml");
     std::fs::write(
         &config,
-        format!("{}actor_lr = 1e30\n", crate::cli_support::TINY_SAC),
+        format!("{}critic_lr = 1e30\n", crate::cli_support::TINY_SAC),
     )
     .unwrap();
     let out = dir.join("run.mpk");

@@ -99,12 +99,11 @@ impl SacConfig {
             path: origin.to_path_buf(),
             message,
         };
-        let value: toml::Table =
-            toml::from_str(text).map_err(|e| config_err(e.message().to_string()))?;
+        let message = |e: toml::de::Error| config_err(crate::config::toml_message(text, &e));
+        let value: toml::Table = toml::from_str(text).map_err(message)?;
         crate::config::check_finite(&value).map_err(config_err)?;
-        let config: Self = value
-            .try_into()
-            .map_err(|e: toml::de::Error| config_err(e.message().to_string()))?;
+        // From the text again, not the table: errors then carry the line they come from.
+        let config: Self = toml::from_str(text).map_err(message)?;
         config.validate().map_err(|message| Error::Config {
             path: origin.to_path_buf(),
             message,
@@ -114,11 +113,7 @@ impl SacConfig {
 
     /// Read and validate a TOML file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_toml_str(&text, path)
+        Self::from_toml_str(&crate::config::read(path)?, path)
     }
 
     /// The config as TOML text (for logs and run folders).
@@ -271,8 +266,8 @@ mod tests {
         assert!(SacConfig::from_toml_str("nonsense = 1", p).is_err());
         assert!(SacConfig::from_toml_str("batch_size = \"x\"", p).is_err());
         for (text, named) in [
-            ("actor_lr = nan", "actor_lr = nan"),
-            ("tau = inf", "tau = inf"),
+            ("actor_lr = nan", "actor_lr = NaN is not a finite number"),
+            ("tau = inf", "tau = inf is not a finite number"),
             (
                 "batch_size = 100000000000\nbuffer_size = 100000000000",
                 "exceeds its upper bound",

@@ -888,21 +888,24 @@ impl<'a> Run<'a> {
 
     /// Write the checkpoint set at `step`, refusing a non-finite agent.
     fn write_set(&mut self, step: u64) -> Result<()> {
-        let Some(files) = &self.files else {
+        if self.files.is_none() {
             return Ok(());
-        };
+        }
         if let Some(name) = self.agent.non_finite() {
             return Err(self.diverged(step, format!("{name} is not finite")));
         }
         let log_bytes = self.log.as_mut().map(CsvLog::sync).transpose()?;
-        files.save_set(
-            &self.agent,
-            &self.info(step),
-            &self.buffer,
-            &self.demos,
-            log_bytes,
-            &mut self.set_state,
-        )?;
+        let info = self.info(step);
+        if let Some(files) = &self.files {
+            files.save_set(
+                &self.agent,
+                &info,
+                &self.buffer,
+                &self.demos,
+                log_bytes,
+                &mut self.set_state,
+            )?;
+        }
         self.last_saved = Some(step);
         Ok(())
     }
@@ -1110,7 +1113,7 @@ mod tests {
         let c = "[physics]\nsubsteps = 10\nfriction = 0.5\n";
         assert_eq!(
             first_difference(a, c).as_deref(),
-            Some("peg: {mass = 0.1} stored, absent given")
+            Some("peg: { mass = 0.1 } stored, absent given")
         );
     }
 
