@@ -123,6 +123,8 @@ impl SceneRenderer {
         let camera = view.camera();
         let mut opts = MjvOption::default();
         opts.geomgroup[CUTAWAY_GROUP] = u8::from(!view.cutaway);
+        // The sites (flange, F/T, tip) are markers for the code, clutter in a picture.
+        opts.sitegroup = [0; 6];
         let model = physics.mj_data_mut().model();
         let fovy = f64::from(model.vis().global.fovy);
         let renderer = MjRenderer::builder()

@@ -28,6 +28,8 @@ pub struct TraceRow {
     pub force: Vector3<f64>,
     /// Moment about the tip.
     pub torque: Vector3<f64>,
+    /// Largest unfiltered |F| of a control tick in this step: what the force limit checks.
+    pub peak_force: f64,
     /// The position target the action asked for (x̂_a = tip before + Δ ⊙ a_pos).
     pub target: Vector3<f64>,
     pub action: Vec<f32>,
@@ -72,6 +74,7 @@ pub fn run_traced(
             goal: env.given_goal(),
             force: env.force(),
             torque: env.torque(),
+            peak_force: f64::from(step.peak_force),
             target: setpoint.map_or(before, |s| s.target),
             kp_x: setpoint.map_or(Vector3::zeros(), |s| s.kp_x),
             kp_f: setpoint.map_or(Vector3::zeros(), |s| s.kp_f),

@@ -161,7 +161,7 @@ fn top_view(
     let goal = rows[0].goal;
     let (gx, gy) = (goal.x * 1e3, goal.y * 1e3);
     let clear_mm = info.clearance() * 1e3;
-    let series: [(Vec<(f64, f64)>, ShapeStyle, String); 3] = [
+    let series: [(Vec<(f64, f64)>, ShapeStyle, String); 2] = [
         (
             circle(0.0, 0.0, hole_mm),
             HOLE.stroke_width(2),
@@ -169,10 +169,9 @@ fn top_view(
         ),
         (
             circle(0.0, 0.0, clear_mm),
-            GOAL.mix(0.9).stroke_width(2),
+            GOAL.stroke_width(2),
             format!("clearance: axis within {clear_mm:.2} mm of the hole's"),
         ),
-        (pts.clone(), PATH.stroke_width(2), "tip path".to_string()),
     ];
     for (line, style, name) in series {
         chart
@@ -181,9 +180,22 @@ fn top_view(
             .label(name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
     }
-    chart
-        .draw_series(pts.iter().map(|&p| Circle::new(p, 2, PATH.filled())))
-        .map_err(e)?;
+    // Plotters pins points outside the axes to the border: draw only what lies inside.
+    let inside = |&(x, y): &(f64, f64)| (x - cx).abs() <= half && (y - cy).abs() <= half;
+    let style = PATH.stroke_width(2);
+    for (k, run) in runs_inside(&pts, inside).into_iter().enumerate() {
+        let drawn = chart
+            .draw_series(LineSeries::new(run.clone(), style))
+            .map_err(e)?;
+        if k == 0 {
+            drawn
+                .label("tip path")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        }
+        chart
+            .draw_series(run.into_iter().map(|p| Circle::new(p, 2, PATH.filled())))
+            .map_err(e)?;
+    }
     let offset = (gx * gx + gy * gy).sqrt();
     chart
         .draw_series(std::iter::once(Cross::new(
@@ -194,7 +206,9 @@ fn top_view(
         .map_err(e)?
         .label(format!("given goal ({offset:.2} mm off)"))
         .legend(|(x, y)| Cross::new((x + 9, y), 5, GOAL.stroke_width(2)));
-    end_markers(path, &mut chart, &pts, rows)?;
+    let first = pts.first().copied().filter(inside);
+    let last = pts.last().copied().filter(inside);
+    end_markers(path, &mut chart, first, last, rows)?;
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperLeft)
@@ -206,31 +220,48 @@ fn top_view(
     Ok(())
 }
 
+/// The runs of consecutive points for which `inside` holds.
+fn runs_inside(pts: &[(f64, f64)], inside: impl Fn(&(f64, f64)) -> bool) -> Vec<Vec<(f64, f64)>> {
+    let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut open = false;
+    for p in pts {
+        let now = inside(p);
+        match (now, open) {
+            (true, true) => runs.last_mut().expect("a run is open").push(*p),
+            (true, false) => runs.push(vec![*p]),
+            (false, _) => {}
+        }
+        open = now;
+    }
+    runs
+}
+
 type Chart2d<'a, 'b> = ChartContext<
     'a,
     BitMapBackend<'b>,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
-/// The first and last tip positions: a hollow circle, and a filled one in the outcome's colour.
+/// The first and last tip positions (where inside the axes): a hollow circle, and a filled
+/// one in the outcome's colour.
 fn end_markers<'a, 'b: 'a>(
     path: &Path,
     chart: &mut Chart2d<'a, 'b>,
-    pts: &[(f64, f64)],
+    first: Option<(f64, f64)>,
+    last: Option<(f64, f64)>,
     rows: &[TraceRow],
 ) -> Result<()> {
     let e = |x: DrawingAreaErrorKind<_>| plot_error(path, x);
     let (label, colour) = outcome_style(rows.last().and_then(|r| r.outcome));
-    if let (Some(&first), Some(&last)) = (pts.first(), pts.last()) {
+    let first_style = BLACK.stroke_width(2);
+    if let Some(first) = first {
         chart
-            .draw_series(std::iter::once(Circle::new(
-                first,
-                6,
-                BLACK.stroke_width(2),
-            )))
+            .draw_series(std::iter::once(Circle::new(first, 6, first_style)))
             .map_err(e)?
             .label("first step")
-            .legend(|(x, y)| Circle::new((x + 9, y), 5, BLACK.stroke_width(2)));
+            .legend(move |(x, y)| Circle::new((x + 9, y), 5, first_style));
+    }
+    if let Some(last) = last {
         chart
             .draw_series(std::iter::once(Circle::new(last, 7, colour.filled())))
             .map_err(e)?
@@ -260,6 +291,7 @@ fn time_chart<'a, 'b: 'a>(
     chart
         .configure_mesh()
         .x_desc("learning step")
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .y_desc(y_desc)
         .label_style(("sans-serif", 13))
         .draw()
@@ -347,7 +379,8 @@ fn height_panel(
     finish_time_chart(path, &mut chart, rows)
 }
 
-/// The contact force (N): its norm and its z part, with the force limit.
+/// The contact force (N): the filtered force the policy sees (norm and z part), and the
+/// largest unfiltered tick force of each step, which the force limit is checked on.
 fn force_panel(
     path: &Path,
     area: &DrawingArea<BitMapBackend, Shift>,
@@ -359,7 +392,8 @@ fn force_panel(
         .map(|r| (r.step as f64, r.force.norm()))
         .collect();
     let fz: Vec<(f64, f64)> = rows.iter().map(|r| (r.step as f64, r.force.z)).collect();
-    let hi = norm.iter().map(|p| p.1).fold(info.force_limit, f64::max) * 1.1;
+    let peak: Vec<(f64, f64)> = rows.iter().map(|r| (r.step as f64, r.peak_force)).collect();
+    let hi = peak.iter().map(|p| p.1).fold(info.force_limit, f64::max) * 1.1;
     let lo = fz.iter().map(|p| p.1).fold(0.0, f64::min) * 1.1 - 2.0;
     let n = rows.len();
     let mut chart = time_chart(path, area, "contact force", n, lo..hi, "N")?;
@@ -379,7 +413,15 @@ fn force_panel(
         SECOND.stroke_width(2),
         "F_z (pressing: < 0)".into(),
     )?;
-    line(path, &mut chart, norm, PATH.stroke_width(2), "|F|".into())?;
+    let name = "peak |F| of a tick (the limit's test)".to_string();
+    line(path, &mut chart, peak, THIRD.stroke_width(1), name)?;
+    line(
+        path,
+        &mut chart,
+        norm,
+        PATH.stroke_width(2),
+        "|F| (filtered)".into(),
+    )?;
     finish_time_chart(path, &mut chart, rows)
 }
 
