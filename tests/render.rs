@@ -196,7 +196,7 @@ fn render_writes_a_gif_a_png_and_a_folder_of_frames() {
     let s = film(&gif_path, 10, None);
     assert!(s.outcome.is_some() && s.steps > 10, "{s:?}");
     // The reset, every 10th step, and the last step when it is not a multiple of 10.
-    let expected = 1 + s.steps / 10 + usize::from(s.steps % 10 != 0);
+    let expected = 1 + s.steps / 10 + usize::from(!s.steps.is_multiple_of(10));
     assert_eq!(s.frames, expected, "{s:?}");
     let mut decoder = gif::DecodeOptions::new();
     decoder.set_color_output(gif::ColorOutput::RGBA);

@@ -70,13 +70,14 @@ impl View {
     }
 
     fn camera(&self) -> MjvCamera {
-        let mut camera = MjvCamera::default();
-        camera.type_ = MjtCamera::mjCAMERA_FREE as i32;
-        camera.lookat = self.lookat.into();
-        camera.distance = self.distance;
-        camera.azimuth = self.azimuth;
-        camera.elevation = self.elevation;
-        camera
+        MjvCamera {
+            type_: MjtCamera::mjCAMERA_FREE as i32,
+            lookat: self.lookat.into(),
+            distance: self.distance,
+            azimuth: self.azimuth,
+            elevation: self.elevation,
+            ..MjvCamera::default()
+        }
     }
 }
 

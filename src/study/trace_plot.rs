@@ -161,7 +161,7 @@ fn top_view(
     let goal = rows[0].goal;
     let (gx, gy) = (goal.x * 1e3, goal.y * 1e3);
     let clear_mm = info.clearance() * 1e3;
-    let series: [(Vec<(f64, f64)>, ShapeStyle, String); 2] = [
+    let circles: [Outline; 2] = [
         (
             circle(0.0, 0.0, hole_mm),
             HOLE.stroke_width(2),
@@ -173,7 +173,7 @@ fn top_view(
             format!("clearance: axis within {clear_mm:.2} mm of the hole's"),
         ),
     ];
-    for (line, style, name) in series {
+    for (line, style, name) in circles {
         chart
             .draw_series(LineSeries::new(line, style))
             .map_err(e)?
@@ -219,6 +219,9 @@ fn top_view(
         .map_err(e)?;
     Ok(())
 }
+
+/// A closed curve to draw: its points (mm), style and legend.
+type Outline = (Vec<(f64, f64)>, ShapeStyle, String);
 
 /// The runs of consecutive points for which `inside` holds.
 fn runs_inside(pts: &[(f64, f64)], inside: impl Fn(&(f64, f64)) -> bool) -> Vec<Vec<(f64, f64)>> {
