@@ -70,13 +70,14 @@ impl View {
     }
 
     fn camera(&self) -> MjvCamera {
-        let mut camera = MjvCamera::default();
-        camera.type_ = MjtCamera::mjCAMERA_FREE as i32;
-        camera.lookat = self.lookat.into();
-        camera.distance = self.distance;
-        camera.azimuth = self.azimuth;
-        camera.elevation = self.elevation;
-        camera
+        MjvCamera {
+            type_: MjtCamera::mjCAMERA_FREE as i32,
+            lookat: self.lookat.into(),
+            distance: self.distance,
+            azimuth: self.azimuth,
+            elevation: self.elevation,
+            ..MjvCamera::default()
+        }
     }
 }
 
@@ -123,6 +124,8 @@ impl SceneRenderer {
         let camera = view.camera();
         let mut opts = MjvOption::default();
         opts.geomgroup[CUTAWAY_GROUP] = u8::from(!view.cutaway);
+        // The sites (flange, F/T, tip) are markers for the code, clutter in a picture.
+        opts.sitegroup = [0; 6];
         let model = physics.mj_data_mut().model();
         let fovy = f64::from(model.vis().global.fovy);
         let renderer = MjRenderer::builder()
