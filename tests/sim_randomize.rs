@@ -9,7 +9,10 @@ use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::{Environment, Outcome, Policy};
 use rand::{SeedableRng, rngs::StdRng};
 
-use crate::sim_models::task;
+/// The randomized-cell recipe's task (`configs/task-randomized.toml`).
+fn task() -> TaskConfig {
+    TaskConfig::load(&pegrl::config::project_root().join("configs/task-randomized.toml")).unwrap()
+}
 
 /// The 2⁶ corners of the ranges that change the physics (friction, hole x, y, z, clearance,
 /// servo stiffness), each with the slowest and fastest servo time constant.
@@ -50,7 +53,7 @@ fn every_corner_of_the_randomized_cell_is_stable_and_searchable_on_both_arms() {
     let ranges = nominal
         .randomize
         .clone()
-        .expect("task.toml has [randomize]");
+        .expect("task-randomized.toml has [randomize]");
     let starts = load_eval_starts(&default_eval_starts_path()).unwrap();
     for robot in ["ur5e", "panda"] {
         let profile = RobotProfile::by_name(robot).unwrap();

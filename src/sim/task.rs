@@ -264,11 +264,12 @@ mod tests {
 
     #[test]
     fn cells_stay_in_their_ranges_and_cover_them() {
-        let t = task();
+        let path = crate::config::project_root().join("configs/task-randomized.toml");
+        let t = TaskConfig::load(&path).unwrap();
         let ranges = t
             .randomize
             .clone()
-            .expect("configs/task.toml randomizes training");
+            .expect("task-randomized.toml randomizes training");
         let mut rng = StdRng::seed_from_u64(3);
         let cells: Vec<TaskConfig> = (0..500)
             .map(|_| sample_cell(&t, &ranges, &mut rng))
