@@ -742,7 +742,7 @@ impl<'a> Run<'a> {
         if ready {
             self.update(step)?;
         }
-        if self.opts.eval_every > 0 && step % self.opts.eval_every == 0 {
+        if self.opts.eval_every > 0 && step.is_multiple_of(self.opts.eval_every) {
             self.eval_due = true;
         }
         if s.done() {
@@ -753,7 +753,7 @@ impl<'a> Run<'a> {
         } else {
             ep.obs = s.observation;
         }
-        if self.opts.checkpoint_every > 0 && step % self.opts.checkpoint_every == 0 {
+        if self.opts.checkpoint_every > 0 && step.is_multiple_of(self.opts.checkpoint_every) {
             self.save_set(step)?;
         }
         self.bar.set_position(step);
