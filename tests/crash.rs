@@ -103,7 +103,8 @@ fn killed_at_random_moments_it_resumes_from_a_consistent_set() {
     let dir = tmp_dir("crash");
     let config = tiny_sac(&dir);
     let out = dir.join("run.mpk");
-    const STEPS: u64 = 700;
+    // Long enough (about 4 s here) that kills 0.15–1.5 s in land before the run ends.
+    const STEPS: u64 = 4000;
     let mut rng = StdRng::seed_from_u64(13);
     let (mut kills, mut inside_writes, mut resumes) = (0, 0, 0);
     for round in 0..8 {
