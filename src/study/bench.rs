@@ -14,9 +14,10 @@ use serde::Serialize;
 use crate::config::TaskConfig;
 use crate::env::Environment;
 use crate::error::Result;
-use crate::sac::{Backend, Batch, ReplayBuffer, SacAgent, SacConfig, Transition};
+use crate::sac::{Backend, Batch, ReplayBuffer, SacAgent, SacConfig};
 use crate::sim::PegInHoleEnv;
 use crate::sim::bench::{EnvBench, bench_env};
+use crate::study::train::transition;
 
 /// Everything `pegrl bench` measures.
 #[derive(Debug, Clone, Serialize)]
@@ -51,14 +52,7 @@ pub fn training_throughput(env: &mut dyn Environment, cfg: &SacConfig, steps: u6
             agent.act(&obs, false)
         };
         let s = env.step(&action);
-        let t = Transition {
-            obs: &obs,
-            action: &action,
-            reward: s.reward,
-            next_obs: &s.observation,
-            terminated: s.terminated,
-            truncated: s.truncated,
-        };
+        let t = transition(&obs, &action, &s);
         if step < warm {
             demos.push(t);
         }

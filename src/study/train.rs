@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use super::eval::{Deterministic, EvalReport, evaluate, validate};
 use super::run_files::{RunFiles, SetState};
 use crate::durable::RunLock;
-use crate::env::{Environment, Outcome, Policy};
+use crate::env::{Environment, Outcome, Policy, Step};
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::{CheckpointInfo, CheckpointMeta, read_meta};
 use crate::sac::{
@@ -98,6 +98,18 @@ pub struct TrainOptions {
     /// Set to a signal number (SIGINT, SIGTERM) to stop after the current step with a
     /// complete checkpoint set; the run then returns [`Error::Interrupted`].
     pub stop: Option<Arc<AtomicUsize>>,
+}
+
+/// The transition of one environment step from `obs` with `action` (SB3 `_store_transition`).
+pub fn transition<'a>(obs: &'a [f32], action: &'a [f32], s: &'a Step) -> Transition<'a> {
+    Transition {
+        obs,
+        action,
+        reward: s.reward,
+        next_obs: &s.observation,
+        terminated: s.terminated,
+        truncated: s.truncated,
+    }
 }
 
 /// Seed of the first validation start (`validate`); far from any training seed's stream.
@@ -659,14 +671,7 @@ impl<'a> Run<'a> {
             let s = env.step(&action);
             let step = self.start_step + self.demo_steps + 1;
             check_finite_step(&obs, &s, step)?;
-            self.demos.push(Transition {
-                obs: &obs,
-                action: &action,
-                reward: s.reward,
-                next_obs: &s.observation,
-                terminated: s.terminated,
-                truncated: s.truncated,
-            });
+            self.demos.push(transition(&obs, &action, &s));
             ret += s.reward as f64;
             len += 1;
             self.demo_steps += 1;
@@ -721,14 +726,7 @@ impl<'a> Run<'a> {
         };
         let s = env.step(&action);
         check_finite_step(&ep.obs, &s, step)?;
-        self.buffer.push(Transition {
-            obs: &ep.obs,
-            action: &action,
-            reward: s.reward,
-            next_obs: &s.observation,
-            terminated: s.terminated,
-            truncated: s.truncated,
-        });
+        self.buffer.push(transition(&ep.obs, &action, &s));
         ep.ret += s.reward as f64;
         ep.len += 1;
 
