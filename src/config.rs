@@ -328,10 +328,12 @@ pub struct RewardConfig {
     pub vertical_shaping: f64,
     /// γ of the shaping term; must equal the learner's discount.
     pub shaping_gamma: f64,
-    /// Contact force a step may reach without cost (N); above it every newton of the step's
-    /// peak costs `alpha_force_excess`. Gentle contact: the limit is what a careful search needs.
+    /// Contact force an episode may reach without cost (N); above it every newton of the
+    /// episode's peak force (up to `force_limit`) costs `alpha_force_excess`, charged at the
+    /// step the peak rises. Gentle contact: the limit is what a careful search needs.
     pub force_soft_limit: f64,
-    /// Cost per newton of peak force above `force_soft_limit`, per step (1/N); 0 = off.
+    /// Cost per newton of the episode's peak force above `force_soft_limit` (1/N); 0 = off.
+    /// Keep α·(force_limit − force_soft_limit) below |collision_penalty|.
     pub alpha_force_excess: f64,
 }
 
@@ -547,6 +549,20 @@ impl TaskConfig {
                 format!(
                     "reward.alpha_force_excess = {} must be ≥ 0",
                     self.reward.alpha_force_excess
+                )
+            },
+        )?;
+        let r = &self.reward;
+        let worst_force_cost = r.alpha_force_excess * (r.force_limit - r.force_soft_limit).max(0.0);
+        check(
+            r.alpha_force_excess == 0.0 || worst_force_cost < -r.collision_penalty,
+            path,
+            || {
+                format!(
+                    "reward.alpha_force_excess = {} lets an episode's force cost reach {worst_force_cost} \
+                     (α·(force_limit − force_soft_limit)), not below |collision_penalty| = {}: \
+                     crashing would pay",
+                    r.alpha_force_excess, -r.collision_penalty
                 )
             },
         )?;

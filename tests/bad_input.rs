@@ -377,6 +377,12 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         "physics.substeps = 100000000 exceeds",
         &mut cases,
     );
+    task_case(
+        "reward.alpha_force_excess",
+        f(0.2),
+        "reward.alpha_force_excess = 0.2 lets an episode's force cost reach 8.4",
+        &mut cases,
+    );
     task = with_leaf(&task, "physics.control_hz", Some(f(1e9)));
     let p = write(dir, "task-hz.toml", &task);
     cases.push(case(

@@ -463,6 +463,7 @@ impl Environment for PegInHoleEnv {
             *dst = a.clamp(-1.0, 1.0);
         }
         self.stats.steps += 1;
+        let episode_peak_before = self.stats.peak_force;
         self.stats.peak_force = self.stats.peak_force.max(peak);
         let unstable = self.physics.unstable();
         let observation = if unstable {
@@ -490,7 +491,7 @@ impl Environment for PegInHoleEnv {
             Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
         );
         reward += task::shaping_reward(cfg, &tip_before, &tip, terminal);
-        reward += task::force_excess_reward(cfg, peak);
+        reward += task::force_excess_reward(cfg, episode_peak_before, self.stats.peak_force);
         reward += match outcome {
             Some(Outcome::Success) => cfg.success_bonus,
             Some(Outcome::Collision) | Some(Outcome::Unstable) => cfg.collision_penalty,

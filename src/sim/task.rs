@@ -80,9 +80,15 @@ pub fn dense_reward(
     -(cfg.alpha_position * (goal - position).norm() + cfg.alpha_force * force_error.norm())
 }
 
-/// Cost of a step's peak contact force above the soft limit: −α·max(0, F_peak − F_soft).
-pub fn force_excess_reward(cfg: &RewardConfig, peak_force: f64) -> f64 {
-    -cfg.alpha_force_excess * (peak_force - cfg.force_soft_limit).max(0.0)
+/// Cost of a rise of the episode's peak contact force above the soft limit:
+/// −α·(e(F_after) − e(F_before)) with e(F) = clamp(F, F_soft, F_limit) − F_soft and F the
+/// episode's running peak before and after the step. Summed over an episode it is
+/// −α·e(episode peak), at most α·(F_limit − F_soft) whatever happens, so with α below
+/// |collision penalty| / (F_limit − F_soft) a collision never costs less than pressing: a
+/// per-step cost did, and doubled the collisions (docs/experiments.md, 2026-12-14).
+pub fn force_excess_reward(cfg: &RewardConfig, peak_before: f64, peak_after: f64) -> f64 {
+    let excess = |f: f64| f.clamp(cfg.force_soft_limit, cfg.force_limit) - cfg.force_soft_limit;
+    -cfg.alpha_force_excess * (excess(peak_after) - excess(peak_before)).max(0.0)
 }
 
 /// Shaping potential Φ = −β_xy‖x_m,xy‖ − β_z|z_m + d| of the error to the true goal point
@@ -204,10 +210,18 @@ mod tests {
         let mut cfg = task().reward;
         cfg.force_soft_limit = 8.0;
         cfg.alpha_force_excess = 0.05;
-        assert_eq!(force_excess_reward(&cfg, 0.0), 0.0);
-        assert_eq!(force_excess_reward(&cfg, 8.0), 0.0);
-        assert!((force_excess_reward(&cfg, 28.0) + 1.0).abs() < 1e-12);
-        assert!(force_excess_reward(&cfg, 40.0) < force_excess_reward(&cfg, 28.0));
+        cfg.force_limit = 50.0;
+        assert_eq!(force_excess_reward(&cfg, 0.0, 8.0), 0.0);
+        // The episode's peak rises from 8 to 28 N: 20 N above the soft limit.
+        assert!((force_excess_reward(&cfg, 8.0, 28.0) + 1.0).abs() < 1e-12);
+        // Pressing again at the same peak costs nothing more.
+        assert_eq!(force_excess_reward(&cfg, 28.0, 28.0), 0.0);
+        // A rise from 28 to 40 N costs the 12 N of the rise.
+        assert!((force_excess_reward(&cfg, 28.0, 40.0) + 0.6).abs() < 1e-12);
+        // Above the force limit nothing more is charged (the collision penalty takes over),
+        // so the whole episode costs at most α·(F_limit − F_soft).
+        let total = force_excess_reward(&cfg, 0.0, 30.0) + force_excess_reward(&cfg, 30.0, 250.0);
+        assert!((total + 0.05 * 42.0).abs() < 1e-12, "{total}");
     }
 
     #[test]
