@@ -1,5 +1,6 @@
 //! pegrl's one integration-test binary (`autotests = false`); one module per concern.
 
+mod backend;
 mod bad_input;
 mod cli_support;
 mod crash;

@@ -11,7 +11,7 @@ use burn::module::{AutodiffModule, Module};
 use burn::optim::adaptor::OptimizerAdaptor;
 use burn::optim::{Adam, AdamConfig, GradientsParams, Optimizer};
 use burn::tensor::backend::AutodiffBackend;
-use burn::tensor::{ElementConversion, Tensor, TensorData};
+use burn::tensor::{ElementConversion, Int, Tensor, TensorData};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -73,14 +73,14 @@ struct StepInputs<B: AutodiffBackend> {
     next_obs: Tensor<B::InnerBackend, 2>,
     rewards: Tensor<B::InnerBackend, 2>,
     terminated: Tensor<B::InnerBackend, 2>,
-    /// 1 on demonstration rows (`[batch, 1]`); `None` when cloning is off or none are in it.
-    demo: Option<Tensor<B::InnerBackend, 2>>,
+    /// Indices of the demonstration rows; `None` when cloning is off or none are in the batch.
+    demo_rows: Option<Tensor<B, 1, Int>>,
     noise_pi: Tensor<B, 2>,
     noise_next: Tensor<B::InnerBackend, 2>,
 }
 
 /// The current policy on a batch: sampled actions with their log-probabilities (graph kept),
-/// and `tanh(mean)` where it is cloned toward demonstrations.
+/// and `tanh(mean)` on the demonstration rows, where it is cloned toward them.
 struct PolicySample<B: AutodiffBackend> {
     actions: Tensor<B, 2>,
     log_prob: Tensor<B, 2>,
@@ -93,9 +93,9 @@ pub struct SacAgent<B: AutodiffBackend> {
     pub(crate) config: SacConfig,
     pub(crate) obs_size: usize,
     pub(crate) action_size: usize,
-    pub(crate) actor: Actor<B>,
-    pub(crate) critic: TwinCritic<B>,
-    pub(crate) target: TwinCritic<B::InnerBackend>,
+    pub(crate) actor: Slot<Actor<B>>,
+    pub(crate) critic: Slot<TwinCritic<B>>,
+    pub(crate) target: Slot<TwinCritic<B::InnerBackend>>,
     pub(crate) actor_optim: OptimizerAdaptor<Adam, Actor<B>, B>,
     pub(crate) critic_optim: OptimizerAdaptor<Adam, TwinCritic<B>, B>,
     pub(crate) log_alpha: f32,
@@ -156,9 +156,9 @@ impl<B: AutodiffBackend> SacAgent<B> {
         Ok(Self {
             obs_size,
             action_size,
-            actor,
-            critic,
-            target,
+            actor: Slot::new(actor),
+            critic: Slot::new(critic),
+            target: Slot::new(target),
             actor_optim,
             critic_optim,
             log_alpha,
@@ -335,14 +335,20 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let inner = |v: &[f32], cols: usize| {
             Tensor::<B::InnerBackend, 2>::from_data(TensorData::new(v.to_vec(), [n, cols]), &device)
         };
-        let cloning = self.config.bc_weight > 0.0 && batch.demo.iter().any(|&d| d > 0.0);
+        let demo_rows: Vec<i64> = (0..n)
+            .filter(|&i| batch.demo.get(i).is_some_and(|&d| d > 0.0))
+            .map(|i| i as i64)
+            .collect();
+        let cloning = self.config.bc_weight > 0.0 && !demo_rows.is_empty();
+        let rows = demo_rows.len();
         StepInputs {
             obs: Tensor::from_data(TensorData::new(batch.obs.clone(), [n, o]), &device),
             actions: Tensor::from_data(TensorData::new(batch.actions.clone(), [n, a]), &device),
             next_obs: inner(&batch.next_obs, o),
             rewards: inner(&batch.rewards, 1),
             terminated: inner(&batch.terminated, 1),
-            demo: cloning.then(|| inner(&batch.demo, 1)),
+            demo_rows: cloning
+                .then(|| Tensor::from_data(TensorData::new(demo_rows, [rows]), &device)),
             noise_pi: self.noise::<B>(n, &device),
             noise_next: self.noise::<B::InnerBackend>(n, &device),
         }
@@ -354,7 +360,8 @@ impl<B: AutodiffBackend> SacAgent<B> {
     fn sample_policy(&mut self, step: &StepInputs<B>) -> PolicySample<B> {
         let (lo, hi) = (self.config.log_std_min, self.config.log_std_max);
         let (mean, log_std) = self.actor.forward(step.obs.clone());
-        let deterministic = step.demo.is_some().then(|| mean.clone().tanh());
+        let deterministic =
+            (step.demo_rows.as_ref()).map(|rows| mean.clone().select(0, rows.clone()).tanh());
         let (actions, log_prob) =
             sample_squashed(mean, log_std.clamp(lo, hi), step.noise_pi.clone());
         let mean_log_prob = log_prob.clone().inner().mean().into_scalar().elem::<f32>();
@@ -399,10 +406,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let q = self.critic.forward(step.obs.clone(), step.actions.clone());
         let loss = critic_loss(q, Tensor::from_inner(target_q));
         let loss_value: f32 = loss.clone().inner().into_scalar().elem::<f32>();
-        let grads = GradientsParams::from_grads(loss.backward(), &self.critic);
-        let placeholder = self.critic_placeholder();
-        let critic = std::mem::replace(&mut self.critic, placeholder);
-        self.critic = self.critic_optim.step(self.config.critic_lr, critic, grads);
+        let grads = GradientsParams::from_grads(loss.backward(), &*self.critic);
+        let (optim, lr) = (&mut self.critic_optim, self.config.critic_lr);
+        self.critic
+            .replace_with(|critic| optim.step(lr, critic, grads));
         loss_value
     }
 
@@ -414,33 +421,37 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let frozen = self.critic.clone().no_grad();
         let min_q_pi = frozen.min_q(step.obs.clone(), policy.actions);
         let mut loss = actor_loss(policy.log_prob, min_q_pi.clone(), alpha);
-        if let (Some(pi), Some(demo)) = (policy.deterministic, step.demo) {
-            loss = loss + self.cloning_term(&frozen, step.obs, step.actions, pi, min_q_pi, demo);
+        if let (Some(pi), Some(rows)) = (policy.deterministic, step.demo_rows) {
+            loss = loss + self.cloning_term(&frozen, step.obs, step.actions, pi, min_q_pi, rows);
         }
         let loss_value: f32 = loss.clone().inner().into_scalar().elem::<f32>();
-        let grads = GradientsParams::from_grads(loss.backward(), &self.actor);
-        let placeholder = self.actor_placeholder();
-        let actor = std::mem::replace(&mut self.actor, placeholder);
-        self.actor = self.actor_optim.step(self.config.actor_lr, actor, grads);
+        let grads = GradientsParams::from_grads(loss.backward(), &*self.actor);
+        let (optim, lr) = (&mut self.actor_optim, self.config.actor_lr);
+        self.actor
+            .replace_with(|actor| optim.step(lr, actor, grads));
         self.policy = None;
         loss_value
     }
 
     /// Q-filtered behaviour cloning (Nair et al. 2018): clone a demonstration only where the
     /// critic rates its action above the policy's, weighted like TD3+BC by the batch's mean |Q|.
+    /// The filter's critic pass runs on the demonstration rows alone (a quarter of the batch).
     fn cloning_term(
         &self,
         frozen: &TwinCritic<B>,
         obs: Tensor<B, 2>,
-        demo_actions: Tensor<B, 2>,
+        actions: Tensor<B, 2>,
         policy_action: Tensor<B, 2>,
         min_q_pi: Tensor<B, 2>,
-        demo: Tensor<B::InnerBackend, 2>,
+        rows: Tensor<B, 1, Int>,
     ) -> Tensor<B, 1> {
-        let q_demo = frozen.min_q(obs, demo_actions.clone()).inner();
+        let demo_actions = actions.select(0, rows.clone());
+        let q_demo = frozen
+            .min_q(obs.select(0, rows.clone()), demo_actions.clone())
+            .inner();
         let q_pi = min_q_pi.inner();
-        let better = q_demo.greater(q_pi.clone()).float();
-        let mask = Tensor::from_inner(better * demo);
+        let q_pi_demo = q_pi.clone().select(0, rows.inner());
+        let mask = Tensor::from_inner(q_demo.greater(q_pi_demo).float());
         let scale: f32 = q_pi.abs().mean().into_scalar().elem::<f32>();
         bc_loss(policy_action, demo_actions, mask)
             .mul_scalar(self.config.bc_weight * scale.max(1e-3))
@@ -449,21 +460,40 @@ impl<B: AutodiffBackend> SacAgent<B> {
     /// Polyak averaging of the target critics toward the critics (SB3
     /// `target_update_interval` = 1). Both come from one module, so no parameter is missing.
     fn soft_update_targets(&mut self) {
-        let placeholder = self.critic_placeholder().valid();
-        let target = std::mem::replace(&mut self.target, placeholder);
-        let (target, missing) =
-            soft_update::<B, TwinCritic<B>>(target, &self.critic, self.config.tau);
-        debug_assert_eq!(missing, 0, "target and critic parameters match by id");
-        self.target = target;
+        let (critic, tau) = (&*self.critic, self.config.tau);
+        self.target.replace_with(|target| {
+            let (target, missing) = soft_update::<B, TwinCritic<B>>(target, critic, tau);
+            debug_assert_eq!(missing, 0, "target and critic parameters match by id");
+            target
+        });
+    }
+}
+
+/// A module that optimizer steps take by value and give back: `replace_with` moves it out and
+/// puts the result in, so no stand-in module has to be built for the time between.
+pub(crate) struct Slot<M>(Option<M>);
+
+impl<M> Slot<M> {
+    pub(crate) fn new(module: M) -> Self {
+        Self(Some(module))
     }
 
-    /// A tiny stand-in used while a module is moved through an optimizer step.
-    fn critic_placeholder(&self) -> TwinCritic<B> {
-        let mut rng = StdRng::seed_from_u64(0);
-        TwinCritic::new(1, 1, &[1], &mut rng, &self.device)
+    /// Replace the module by `f(module)`.
+    pub(crate) fn replace_with(&mut self, f: impl FnOnce(M) -> M) {
+        let module = self
+            .0
+            .take()
+            .unwrap_or_else(|| unreachable!("a slot is never left empty"));
+        self.0 = Some(f(module));
     }
-    fn actor_placeholder(&self) -> Actor<B> {
-        let mut rng = StdRng::seed_from_u64(0);
-        Actor::new(1, &[1], 1, &mut rng, &self.device)
+}
+
+impl<M> std::ops::Deref for Slot<M> {
+    type Target = M;
+    fn deref(&self) -> &M {
+        // Only `replace_with` empties the slot, and it refills it before returning.
+        self.0
+            .as_ref()
+            .unwrap_or_else(|| unreachable!("a slot is never left empty"))
     }
 }

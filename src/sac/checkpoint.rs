@@ -18,6 +18,7 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
+use super::agent::Slot;
 use burn::module::{AutodiffModule, Module, ModuleVisitor, Param};
 use burn::optim::Adam;
 use burn::optim::Optimizer;
@@ -235,9 +236,9 @@ impl<B: AutodiffBackend> SacAgent<B> {
             return Some("the Adam moments of log_alpha".into());
         }
         let named = |prefix: &str, found: Option<String>| found.map(|p| format!("{prefix}.{p}"));
-        named("actor", first_non_finite(&self.actor))
-            .or_else(|| named("critic", first_non_finite(&self.critic)))
-            .or_else(|| named("target", first_non_finite(&self.target)))
+        named("actor", first_non_finite(&*self.actor))
+            .or_else(|| named("critic", first_non_finite(&*self.critic)))
+            .or_else(|| named("target", first_non_finite(&*self.target)))
     }
 
     /// The checkpoint file's bytes: the record (metadata with `companions`, then every
@@ -339,7 +340,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
         device: &B::Device,
         keep_optimizer: bool,
     ) -> Result<()> {
-        let (actor_shapes, critic_shapes) = (shapes(&self.actor), shapes(&self.critic));
+        let (actor_shapes, critic_shapes) = (shapes(&*self.actor), shapes(&*self.critic));
         let record: SacRecord<B> = NamedMpkBytesRecorder::<FullPrecisionSettings>::new()
             .load(record_bytes, device)
             .map_err(|e| ckpt_err(path, format!("corrupt or truncated file: {e}")))?;
@@ -358,9 +359,9 @@ impl<B: AutodiffBackend> SacAgent<B> {
         if !record.log_alpha.is_finite() {
             return Err(ckpt_err(path, "stored log_alpha is not finite"));
         }
-        self.actor = actor;
-        self.critic = critic;
-        self.target = target.valid();
+        self.actor = Slot::new(actor);
+        self.critic = Slot::new(critic);
+        self.target = Slot::new(target.valid());
         self.log_alpha = record.log_alpha;
         if keep_optimizer {
             self.actor_optim = Self::adam(&self.config).load_record(record.actor_optim);
