@@ -233,7 +233,7 @@ impl<B: burn::tensor::backend::Backend> burn::module::ModuleVisitor<B> for Finge
     }
 }
 
-fn fingerprint<B: burn::tensor::backend::Backend, M: Module<B>>(m: &M) -> [f64; 2] {
+pub fn fingerprint<B: burn::tensor::backend::Backend, M: Module<B>>(m: &M) -> [f64; 2] {
     let mut f = Fingerprint(0.0, 0.0);
     m.visit(&mut f);
     [f.0, f.1]

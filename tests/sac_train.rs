@@ -3,9 +3,12 @@
 
 use pegrl::Environment;
 use pegrl::classic::{Pendulum, pendulum_config};
+use pegrl::sac::checkpoint::LoadOptions;
 use pegrl::sac::checkpoint::read_meta;
-use pegrl::sac::{ReplayBuffer, SacConfig};
+use pegrl::sac::{Backend, ReplayBuffer, SacAgent, SacConfig};
 use pegrl::study::eval::evaluate;
+
+use crate::sac_agent::fingerprint;
 use pegrl::study::train::{TrainOptions, train, train_with_demonstrator};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -110,6 +113,33 @@ fn log_checkpoint_resume_and_init() {
     assert_eq!(s.steps, 400);
     assert_eq!(read_meta(&out2).unwrap().env_steps, 400);
     assert_eq!(read_meta(&out).unwrap().env_steps, 1000);
+
+    // Fine-tuning that starts with critic-only steps runs through them (their actor and
+    // entropy-coefficient losses are NaN by design, not a divergence) and leaves the actor
+    // as it was loaded while the critics learn.
+    let out3 = dir.join("critic_only.mpk");
+    ft.out = Some(out3.clone());
+    ft.critic_only_until = 400;
+    let s = train(&mut env, &tiny(), &ft).unwrap();
+    assert_eq!(s.steps, 400);
+    let load = |path: &std::path::Path| {
+        let opts = LoadOptions {
+            expect_observation_size: Some(3),
+            expect_action_size: Some(1),
+            keep_optimizer: false,
+            seed: 0,
+        };
+        SacAgent::<Backend>::load(path, &Default::default(), &opts)
+            .unwrap()
+            .0
+    };
+    let (mut before, mut after) = (load(&out), load(&out3));
+    let obs = [0.3f32, -0.8, 0.5];
+    assert_eq!(before.act(&obs, true), after.act(&obs, true));
+    assert_eq!(before.log_alpha(), after.log_alpha());
+    let q = |a: &SacAgent<Backend>| fingerprint(a.critic());
+    assert_ne!(q(&before), q(&after), "the critics learned");
+    ft.critic_only_until = 0;
 
     // A checkpoint for another observation size is refused with a clear error.
     struct Wide(Pendulum);

@@ -997,16 +997,17 @@ struct Episode {
     len: u64,
 }
 
-/// The first loss of `stats` that is NaN or infinite (the actor's is NaN by design in a
-/// critic-only step).
+/// The first loss of `stats` that is NaN or infinite (a critic-only step reports its actor
+/// and entropy-coefficient losses as NaN by design: neither is computed).
 fn non_finite_loss(stats: &UpdateStats, critic_only: bool) -> Option<String> {
+    let computed = |v: f32| if critic_only { 0.0 } else { v };
     let losses = [
         ("critic loss", stats.critic_loss),
+        ("actor loss", computed(stats.actor_loss)),
         (
-            "actor loss",
-            if critic_only { 0.0 } else { stats.actor_loss },
+            "entropy coefficient loss",
+            computed(stats.entropy_coef_loss),
         ),
-        ("entropy coefficient loss", stats.entropy_coef_loss),
         ("entropy coefficient α", stats.alpha),
     ];
     losses
