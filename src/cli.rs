@@ -7,20 +7,21 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use pegrl::config::{RobotProfile, TaskConfig, project_root};
 use pegrl::env::Policy;
-use pegrl::sac::SacConfig;
-use pegrl::sac::{Backend, SacAgent};
+use pegrl::sac::DeterministicAgent;
+use pegrl::sac::checkpoint::read_meta;
 use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::render::Shot;
 use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
+use pegrl::study::driver::{RunSettings, StudyTraining, train_recipe};
 use pegrl::study::eval::EvalReport;
 use pegrl::study::eval::evaluate;
+use pegrl::study::recipe::{self, Recipe};
 use pegrl::study::trace_plot::{TracePlotInfo, plot_trace};
-use pegrl::study::train::{DEMO_EPISODES, DEMO_NOISE, TrainOptions, train_with_demonstrator};
 use pegrl::study::{bench, media, robustness, scenarios, trace};
 
 #[derive(Debug, Parser)]
@@ -55,19 +56,26 @@ pub enum Command {
     Pendulum(PendulumArgs),
 }
 
+/// Every value but the files' places comes from `--recipe` (or the default recipe), each
+/// overridden by its flag when given.
 #[derive(Debug, Args)]
+#[command(after_help = default_recipe_help())]
 pub struct TrainArgs {
-    /// Robot profile name (configs/robots/<name>.toml).
+    /// The run's recipe (TOML, e.g. configs/recipes/ur5e.toml) [default: the default recipe
+    /// below].
     #[arg(long)]
-    pub robot: String,
+    pub recipe: Option<PathBuf>,
+    /// Robot profile name (configs/robots/<name>.toml); needed without --recipe.
+    #[arg(long)]
+    pub robot: Option<String>,
     /// Start from this checkpoint's weights (fine-tuning); never overwritten.
     #[arg(long)]
     pub init: Option<PathBuf>,
     /// Total environment steps.
-    #[arg(long, default_value_t = 200_000)]
-    pub steps: u64,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[arg(long)]
+    pub steps: Option<u64>,
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Checkpoint to write [default: runs/<robot>[_from_<init>].mpk]; the CSV log goes beside it.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -87,27 +95,27 @@ pub struct TrainArgs {
     #[arg(long)]
     pub accept_changes: bool,
     /// Periodic deterministic evaluation every N steps.
-    #[arg(long, default_value_t = 10_000)]
-    pub eval_every: u64,
+    #[arg(long)]
+    pub eval_every: Option<u64>,
     /// Fixed starts per periodic evaluation.
-    #[arg(long, default_value_t = 20)]
-    pub eval_episodes: usize,
+    #[arg(long)]
+    pub eval_episodes: Option<usize>,
     /// Checkpoint every N steps.
-    #[arg(long, default_value_t = 5_000)]
-    pub checkpoint_every: u64,
+    #[arg(long)]
+    pub checkpoint_every: Option<u64>,
     /// Episodes of the scripted search kept as demonstrations (from scratch and fine-tuning).
-    #[arg(long, default_value_t = DEMO_EPISODES)]
-    pub demos: usize,
+    #[arg(long)]
+    pub demos: Option<usize>,
     /// Gaussian noise (std, in action units) added to the demonstrated actions.
-    #[arg(long, default_value_t = DEMO_NOISE)]
-    pub demo_noise: f32,
+    #[arg(long)]
+    pub demo_noise: Option<f32>,
     /// The scripted search that demonstrates.
-    #[arg(long, value_enum, default_value_t = Demonstrator::Spiral)]
-    pub demonstrator: Demonstrator,
+    #[arg(long, value_enum)]
+    pub demonstrator: Option<Demonstrator>,
     /// Update only the critics up to this env step (the actor acts but does not learn); for
     /// fine-tuning, so the new robot's critic steers the actor. 0: off.
-    #[arg(long, default_value_t = 0)]
-    pub critic_only_until: u64,
+    #[arg(long)]
+    pub critic_only_until: Option<u64>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -119,6 +127,23 @@ pub enum Demonstrator {
     Spiral,
     /// Moment-guided search (spiral where the moment says nothing).
     Moment,
+}
+
+impl From<Demonstrator> for recipe::Demonstrator {
+    fn from(d: Demonstrator) -> Self {
+        match d {
+            Demonstrator::Spiral => Self::Spiral,
+            Demonstrator::Moment => Self::Moment,
+        }
+    }
+}
+
+/// `pegrl train --help`'s last words: the values a run takes without `--recipe`.
+fn default_recipe_help() -> String {
+    format!(
+        "Without --recipe, the default recipe (relative paths from the project root):\n{}",
+        Recipe::default().to_toml_string()
+    )
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -173,21 +198,14 @@ impl PolicyArgs {
         let task = task_config(&self.task)?;
         let env = PegInHoleEnv::by_name(&self.robot, task.clone())?;
         let policy: Box<dyn Policy> = match self.policy {
-            PolicyKind::Model => Box::new(AgentPolicy(scenarios::load_agent(&self.model_path())?)),
+            PolicyKind::Model => Box::new(DeterministicAgent(scenarios::load_agent(
+                &self.model_path(),
+            )?)),
             PolicyKind::Scripted => Box::new(ScriptedPolicy::spiral(&task)),
             PolicyKind::Moment => Box::new(ScriptedPolicy::new(&task, ScriptParams::moment())),
             PolicyKind::Straight => Box::new(ScriptedPolicy::straight(&task)),
         };
         Ok((env, policy))
-    }
-}
-
-/// A loaded agent acting deterministically (tanh of the mean).
-struct AgentPolicy(SacAgent<Backend>);
-
-impl Policy for AgentPolicy {
-    fn act(&mut self, observation: &[f32]) -> Vec<f32> {
-        self.0.act(observation, true)
     }
 }
 
@@ -205,11 +223,13 @@ pub struct EvalArgs {
 
 #[derive(Debug, Args)]
 pub struct StudyArgs {
-    /// Retrain all three agents from scratch first (long), then evaluate them.
+    /// Retrain all three agents first (long; configs/recipes/{ur5e,panda,panda_from_ur5e}.toml),
+    /// then evaluate them.
     #[arg(long)]
     pub train: bool,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// With --train: every run's seed [default: the recipes'].
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Where checkpoints are read from [default: checkpoints; with --train:
     /// runs/study-seed<S>, where the runs go (in train/, resumable) and their best agents
     /// are shipped; the shipped checkpoints are never overwritten by default].
@@ -221,13 +241,20 @@ pub struct StudyArgs {
     /// Fixed starts per scenario.
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
-    /// With --train: steps for UR5e, Panda and the fine-tuning (the shipped runs' lengths).
-    #[arg(long, default_value_t = 110_000)]
-    pub ur5e_steps: u64,
-    #[arg(long, default_value_t = 150_000)]
-    pub panda_steps: u64,
-    #[arg(long, default_value_t = 90_000)]
-    pub finetune_steps: u64,
+    /// With --train: steps for UR5e, Panda and the fine-tuning [default: the recipes'].
+    #[arg(long)]
+    pub ur5e_steps: Option<u64>,
+    #[arg(long)]
+    pub panda_steps: Option<u64>,
+    #[arg(long)]
+    pub finetune_steps: Option<u64>,
+    /// Task configuration (TOML) the scenarios are evaluated on, and with --train the runs
+    /// trained on [default: configs/task.toml, the recipes'].
+    #[arg(long)]
+    pub task: Option<PathBuf>,
+    /// With --train: SAC hyperparameters (TOML) of the runs [default: the recipes'].
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -326,66 +353,65 @@ fn task_config(path: &Option<PathBuf>) -> Result<TaskConfig> {
     Ok(TaskConfig::load(&path)?)
 }
 
-fn sac_config(path: &Option<PathBuf>) -> Result<SacConfig> {
-    let path = path
-        .clone()
-        .unwrap_or_else(|| project_root().join("configs/sac.toml"));
-    Ok(SacConfig::load(&path)?)
+/// `--recipe`'s recipe (or the default one), each value given by a flag replaced; paths from
+/// flags are taken from the current directory.
+fn recipe_of(args: &TrainArgs) -> Result<Recipe> {
+    let mut r = match &args.recipe {
+        Some(path) => Recipe::load(path)?,
+        None => Recipe::default(),
+    };
+    let here = |p: &PathBuf| std::path::absolute(p).unwrap_or_else(|_| p.clone());
+    r.robot = args.robot.clone().unwrap_or(r.robot);
+    r.init = args.init.as_ref().map(here).or(r.init);
+    r.steps = args.steps.unwrap_or(r.steps);
+    r.seed = args.seed.unwrap_or(r.seed);
+    r.eval_every = args.eval_every.unwrap_or(r.eval_every);
+    r.eval_episodes = args.eval_episodes.unwrap_or(r.eval_episodes);
+    r.checkpoint_every = args.checkpoint_every.unwrap_or(r.checkpoint_every);
+    r.demonstrator = args.demonstrator.map_or(r.demonstrator, Into::into);
+    r.demo_episodes = args.demos.unwrap_or(r.demo_episodes);
+    r.demo_noise = args.demo_noise.unwrap_or(r.demo_noise);
+    r.critic_only_until = args.critic_only_until.unwrap_or(r.critic_only_until);
+    r.task = args.task.as_ref().map_or(r.task, here);
+    r.sac = args.config.as_ref().map_or(r.sac, here);
+    Ok(r)
 }
 
-fn default_out(args: &TrainArgs) -> PathBuf {
-    let name = match &args.init {
+/// `runs/<robot>.mpk`, or `runs/<robot>_from_<init>.mpk` when fine-tuning.
+fn default_out(recipe: &Recipe) -> PathBuf {
+    let name = match &recipe.init {
         Some(init) => format!(
             "{}_from_{}.mpk",
-            args.robot,
+            recipe.robot,
             init.file_stem().and_then(|s| s.to_str()).unwrap_or("init")
         ),
-        None => format!("{}.mpk", args.robot),
+        None => format!("{}.mpk", recipe.robot),
     };
     project_root().join("runs").join(name)
 }
 
 fn run_train(args: &TrainArgs) -> Result<()> {
-    let task = task_config(&args.task)?;
-    let sac = sac_config(&args.config)?;
-    let mut env = PegInHoleEnv::by_name(&args.robot, task.clone())?;
-    let out = args.out.clone().unwrap_or_else(|| default_out(args));
-    if let Some(init) = &args.init
-        && !init.exists()
-    {
-        bail!("--init checkpoint {} not found", init.display());
+    if args.resume && args.init.is_some() {
+        bail!("--resume and --init cannot be combined (a resumed run continues its own weights)");
     }
-    // Whether `out` exists is checked under the run's lock, by the training itself.
-    let mut opts = TrainOptions::new(args.steps, args.seed);
-    opts.out = Some(out.clone());
-    opts.eval_every = args.eval_every;
-    opts.eval_episodes = args.eval_episodes;
-    opts.checkpoint_every = args.checkpoint_every;
-    opts.init = args.init.clone();
-    opts.keep_optimizer = args.keep_optimizer;
-    opts.keep_best = true;
-    opts.critic_only_until = args.critic_only_until;
-    opts.resume = args.resume;
-    opts.env_name = args.robot.clone();
-    opts.task_config = toml::to_string(&task).context("serialize task config")?;
-    opts.progress = !args.quiet;
-    opts.accept_changes = args.accept_changes;
-    opts.stop = Some(stop_on_signals()?);
-    opts.demo_episodes = args.demos;
-    opts.demo_noise = args.demo_noise;
-    let mut script = ScriptedPolicy::new(
-        &task,
-        match args.demonstrator {
-            Demonstrator::Spiral => ScriptParams::spiral(),
-            Demonstrator::Moment => ScriptParams::moment(),
-        },
-    );
-    let summary = train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))
-        .map_err(with_resume_command)?;
+    if args.robot.is_none() && args.recipe.is_none() {
+        bail!("train needs --robot or --recipe");
+    }
+    let recipe = recipe_of(args)?;
+    let out = args.out.clone().unwrap_or_else(|| default_out(&recipe));
+    let run = RunSettings {
+        out: out.clone(),
+        resume: args.resume,
+        keep_optimizer: args.keep_optimizer,
+        accept_changes: args.accept_changes,
+        progress: !args.quiet,
+        stop: Some(stop_on_signals()?),
+    };
+    let summary = train_recipe(&recipe, &run).map_err(with_resume_command)?;
     let e = &summary.final_eval;
     println!(
         "trained {} for {} steps ({} this run, {:.0} steps/s): eval success {:.1}% over {} starts, mean steps {:.1}; checkpoint {}",
-        args.robot,
+        recipe.robot,
         summary.steps,
         summary.run_steps,
         summary.steps_per_second,
@@ -485,6 +511,11 @@ fn run_eval(args: &EvalArgs) -> Result<()> {
             r.episodes
         );
         print_report(&title, &r);
+        if args.who.policy == PolicyKind::Model
+            && let Some(text) = read_meta(&args.who.model_path())?.recipe
+        {
+            println!("  recipe: {}", recipe::one_line(&text));
+        }
     }
     Ok(())
 }
@@ -592,6 +623,45 @@ fn run_render(args: &RenderArgs) -> Result<()> {
     Ok(())
 }
 
+/// `pegrl study`: the training flags need `--train`; `--task` sets the evaluation's task too.
+fn run_study(a: StudyArgs) -> Result<()> {
+    let train_only = [
+        ("--seed", a.seed.is_some()),
+        ("--config", a.config.is_some()),
+        ("--ur5e-steps", a.ur5e_steps.is_some()),
+        ("--panda-steps", a.panda_steps.is_some()),
+        ("--finetune-steps", a.finetune_steps.is_some()),
+    ];
+    if let Some((flag, _)) = train_only.iter().find(|(_, given)| *given && !a.train) {
+        bail!("{flag} sets the study's training runs; it needs --train");
+    }
+    let train = a.train.then(|| StudyTraining {
+        seed: a.seed,
+        steps: [a.ur5e_steps, a.panda_steps, a.finetune_steps],
+        task: a.task.clone(),
+        sac: a.config.clone(),
+    });
+    let checkpoints = match (a.checkpoints, a.train) {
+        (Some(dir), _) => dir,
+        (None, false) => project_root().join("checkpoints"),
+        (None, true) => {
+            let seed = match a.seed {
+                Some(seed) => seed,
+                None => Recipe::load(&Recipe::shipped_paths()[0])?.seed,
+            };
+            project_root().join(format!("runs/study-seed{seed}"))
+        }
+    };
+    scenarios::run_study(&scenarios::StudyOptions {
+        train,
+        checkpoints,
+        out: a.out,
+        episodes: a.episodes,
+        task: a.task,
+    })?;
+    Ok(())
+}
+
 /// Every count of `bench` must be at least 1 (a median of nothing is no figure).
 fn bench_counts(a: &BenchArgs) -> pegrl::Result<()> {
     for (flag, n) in [
@@ -609,27 +679,14 @@ fn bench_counts(a: &BenchArgs) -> pegrl::Result<()> {
 }
 
 pub fn run(cli: Cli) -> Result<()> {
+    // Every command but the Pendulum check reads configs/: say at once where it was looked for.
+    if !matches!(cli.command, Command::Pendulum(_)) {
+        pegrl::config::find_project_root()?;
+    }
     match cli.command {
         Command::Train(a) => run_train(&a),
         Command::Eval(a) => run_eval(&a),
-        Command::Study(a) => scenarios::run_study(&scenarios::StudyOptions {
-            train: a.train,
-            seed: a.seed,
-            checkpoints: a.checkpoints.clone().unwrap_or_else(|| {
-                if a.train {
-                    project_root().join(format!("runs/study-seed{}", a.seed))
-                } else {
-                    project_root().join("checkpoints")
-                }
-            }),
-            out: a.out,
-            episodes: a.episodes,
-            ur5e_steps: a.ur5e_steps,
-            panda_steps: a.panda_steps,
-            finetune_steps: a.finetune_steps,
-        })
-        .map(|_| ())
-        .map_err(Into::into),
+        Command::Study(a) => run_study(a),
         Command::Robustness(a) => run_robustness(&a),
         Command::Bench(a) => bench_counts(&a)
             .and_then(|()| bench::run_bench(a.gradient_steps, a.env_steps, a.train_steps))
@@ -638,7 +695,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Trace(a) => run_trace(&a),
         Command::Render(a) => run_render(&a),
         Command::Pendulum(a) => {
-            let r = pegrl::classic::pendulum_benchmark(a.steps, a.seed)?;
+            let r = pegrl::study::pendulum::pendulum_benchmark(a.steps, a.seed)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
             Ok(())
         }

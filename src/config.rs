@@ -8,17 +8,41 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::sim::kinematics::DhTable;
 
 /// Root of the project's data (models/, configs/, checkpoints/): the current directory if it
-/// has a `configs/` folder, else the source tree the binary was built from.
-pub fn project_root() -> PathBuf {
+/// has a `configs/` folder, else the first folder above the executable that has one (a
+/// binary in `target/release/` or copied into a tree), else `PEGRL_ROOT`.
+pub fn find_project_root() -> Result<PathBuf> {
+    let has_configs = |dir: &Path| dir.join("configs").is_dir();
     let cwd = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
-    if cwd.join("configs").is_dir() {
-        cwd
-    } else {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    if has_configs(&cwd) {
+        return Ok(cwd);
     }
+    let exe = std::env::current_exe().ok();
+    if let Some(dir) = exe
+        .as_deref()
+        .and_then(|exe| exe.ancestors().skip(1).find(|dir| has_configs(dir)))
+    {
+        return Ok(dir.to_path_buf());
+    }
+    let env_root = std::env::var_os("PEGRL_ROOT").map(PathBuf::from);
+    if let Some(root) = env_root.as_ref().filter(|root| has_configs(root)) {
+        return Ok(root.clone());
+    }
+    Err(Error::NoProjectRoot(format!(
+        "not in the current directory {}, nor above the executable {}, nor in PEGRL_ROOT ({})",
+        cwd.display(),
+        exe.as_deref()
+            .map_or("(unknown)".into(), |e| e.display().to_string()),
+        env_root.map_or("not set".into(), |r| r.display().to_string())
+    )))
+}
+
+/// [`find_project_root`], or the current directory when there is none (every file then
+/// read from it names its path when missing; the binary checks the root first).
+pub fn project_root() -> PathBuf {
+    find_project_root()
+        .unwrap_or_else(|_| std::env::current_dir().unwrap_or_else(|_| PathBuf::from(".")))
 }
 
 /// A config file's text. A folder or FIFO is refused before it is opened (reading a FIFO
@@ -31,13 +55,13 @@ pub fn read(path: &Path) -> Result<String> {
     })
 }
 
-fn parse<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
+pub(crate) fn parse<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
     parse_str(&read(path)?, path)
 }
 
 /// TOML text to `T`, refusing unknown keys (every config struct denies them), missing keys
 /// without a documented default, and any NaN or infinity, each named by its key.
-fn parse_str<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T> {
+pub(crate) fn parse_str<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<T> {
     let config_err = |message: String| Error::Config {
         path: path.to_path_buf(),
         message,
@@ -111,6 +135,36 @@ fn check(ok: bool, path: &Path, message: impl FnOnce() -> String) -> Result<()> 
             message: message(),
         })
     }
+}
+
+/// One row of a DH table (lengths in metres, angles in radians).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+pub struct DhRow {
+    pub a: f64,
+    pub d: f64,
+    pub alpha: f64,
+}
+
+/// Which DH convention a table uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DhConvention {
+    /// T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i) (UR's published table).
+    Standard,
+    /// T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(q_i) Tz(d_i), Craig's (Franka's published table);
+    /// row i holds (a_{i-1}, d_i, alpha_{i-1}).
+    Modified,
+}
+
+/// A serial arm's DH table plus a fixed flange transform after the last joint (its forward
+/// kinematics: `sim::kinematics`).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+pub struct DhTable {
+    pub convention: DhConvention,
+    pub rows: Vec<DhRow>,
+    /// Extra translation along the last frame's z to the flange (Franka's d_F = 0.107 m).
+    #[serde(default)]
+    pub flange_d: f64,
 }
 
 /// An arm: its MJCF, names, home posture and mounting (`configs/robots/<name>.toml`).
@@ -432,6 +486,18 @@ impl TaskConfig {
 
     pub fn validate(&self, path: &Path) -> Result<()> {
         self.validate_bounds(path)?;
+        self.validate_cell(path)?;
+        self.validate_physics(path)?;
+        self.validate_reward(path)?;
+        self.validate_start(path)?;
+        if let Some(r) = &self.randomize {
+            r.validate(path, self.peg.diameter)?;
+        }
+        Ok(())
+    }
+
+    /// Peg and hole sizes.
+    fn validate_cell(&self, path: &Path) -> Result<()> {
         let pos = |v: f64, name: &str| {
             check(v.is_finite() && v > 0.0, path, || {
                 format!("{name} = {v} must be positive")
@@ -451,6 +517,16 @@ impl TaskConfig {
             path,
             || "hole.position must be finite".into(),
         )?;
+        Ok(())
+    }
+
+    /// Rates, contact and servo parameters, and the controller's ranges.
+    fn validate_physics(&self, path: &Path) -> Result<()> {
+        let pos = |v: f64, name: &str| {
+            check(v.is_finite() && v > 0.0, path, || {
+                format!("{name} = {v} must be positive")
+            })
+        };
         pos(self.physics.control_hz, "physics.control_hz")?;
         check(self.physics.substeps >= 1, path, || {
             "physics.substeps must be ≥ 1".into()
@@ -487,6 +563,18 @@ impl TaskConfig {
                 )
             },
         )?;
+        pos(self.physics.servo_stiffness, "physics.servo_stiffness")?;
+        pos(self.physics.servo_damping, "physics.servo_damping")?;
+        Ok(())
+    }
+
+    /// Reward terms and episode limits.
+    fn validate_reward(&self, path: &Path) -> Result<()> {
+        let pos = |v: f64, name: &str| {
+            check(v.is_finite() && v > 0.0, path, || {
+                format!("{name} = {v} must be positive")
+            })
+        };
         check(self.reward.max_steps >= 1, path, || {
             "reward.max_steps must be ≥ 1".into()
         })?;
@@ -511,27 +599,6 @@ impl TaskConfig {
         check(self.reward.success_depth < self.hole.depth, path, || {
             "reward.success_depth must be less than hole.depth".into()
         })?;
-        check(
-            self.start.height[0] > 0.0 && self.start.height[1] >= self.start.height[0],
-            path,
-            || {
-                format!(
-                    "start.height = {:?} must be a positive range",
-                    self.start.height
-                )
-            },
-        )?;
-        check(self.start.off_axis >= 0.0, path, || {
-            "start.off_axis must be ≥ 0".into()
-        })?;
-        check(self.start.goal_error_radius >= 0.0, path, || {
-            "start.goal_error_radius must be ≥ 0".into()
-        })?;
-        pos(self.observation.position, "observation.position")?;
-        pos(self.observation.position_fine, "observation.position_fine")?;
-        pos(self.observation.velocity, "observation.velocity")?;
-        pos(self.observation.force, "observation.force")?;
-        pos(self.observation.torque, "observation.torque")?;
         check(
             self.reward.force_soft_limit >= 0.0 && self.reward.force_soft_limit.is_finite(),
             path,
@@ -566,11 +633,37 @@ impl TaskConfig {
                 )
             },
         )?;
-        pos(self.physics.servo_stiffness, "physics.servo_stiffness")?;
-        pos(self.physics.servo_damping, "physics.servo_damping")?;
-        if let Some(r) = &self.randomize {
-            r.validate(path, self.peg.diameter)?;
-        }
+        Ok(())
+    }
+
+    /// Start ranges and observation scales.
+    fn validate_start(&self, path: &Path) -> Result<()> {
+        let pos = |v: f64, name: &str| {
+            check(v.is_finite() && v > 0.0, path, || {
+                format!("{name} = {v} must be positive")
+            })
+        };
+        check(
+            self.start.height[0] > 0.0 && self.start.height[1] >= self.start.height[0],
+            path,
+            || {
+                format!(
+                    "start.height = {:?} must be a positive range",
+                    self.start.height
+                )
+            },
+        )?;
+        check(self.start.off_axis >= 0.0, path, || {
+            "start.off_axis must be ≥ 0".into()
+        })?;
+        check(self.start.goal_error_radius >= 0.0, path, || {
+            "start.goal_error_radius must be ≥ 0".into()
+        })?;
+        pos(self.observation.position, "observation.position")?;
+        pos(self.observation.position_fine, "observation.position_fine")?;
+        pos(self.observation.velocity, "observation.velocity")?;
+        pos(self.observation.force, "observation.force")?;
+        pos(self.observation.torque, "observation.torque")?;
         Ok(())
     }
 

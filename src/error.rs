@@ -29,6 +29,9 @@ pub enum Error {
     Config { path: PathBuf, message: String },
     #[error("invalid value: {0}")]
     Invalid(String),
+    /// No folder with the project's `configs/` was found (the places looked in).
+    #[error("cannot find the project's configs/ folder: {0}")]
+    NoProjectRoot(String),
     #[error("MuJoCo model {path}: {message}")]
     Model { path: PathBuf, message: String },
     #[error("checkpoint {path}: {message}")]

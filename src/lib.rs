@@ -4,15 +4,13 @@
 //! - [`sim`]: the MuJoCo task (models, scene, physics, controller, IK, environment, scripts);
 //! - [`sac`]: Soft Actor-Critic in Burn (networks, losses, buffer, agent, checkpoints);
 //! - [`classic`]: Pendulum, to validate the learner on a known task;
-//! - [`study`]: training and evaluation drivers, the transfer scenarios, reports and plots.
+//! - [`study`]: the training loop, recipes and their driver, evaluation, the transfer
+//!   scenarios, reports and plots.
 //!
 //! The learner only sees [`Environment`], so it never depends on MuJoCo.
 
-/// mimalloc as the global allocator: a SAC step allocates and frees hundreds of tensors of
-/// 0.1–1 MB, which glibc's malloc serves with fresh pages (page faults) far more often
-/// (measured side by side: 14.0–14.5 ms → 12.7–13.1 ms per gradient step).
-#[global_allocator]
-static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+// The global allocator (mimalloc) is the binary's choice: `src/main.rs`.
+#![warn(clippy::too_many_lines)]
 
 pub mod classic;
 pub mod config;

@@ -1,11 +1,18 @@
 //! `pegrl`: thin entry point. Parse, run, print any error on one line, exit 2 (3 when a
 //! training diverged, 128 + the signal when a signal stopped it).
+#![warn(clippy::too_many_lines)]
 
 use std::process::ExitCode;
 
 use clap::Parser;
 
 mod cli;
+
+/// mimalloc as the global allocator: a SAC step allocates and frees hundreds of tensors of
+/// 0.1–1 MB, which glibc's malloc serves with fresh pages (page faults) far more often
+/// (measured side by side: 14.0–14.5 ms → 12.7–13.1 ms per gradient step).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
     let args = match cli::Cli::try_parse() {

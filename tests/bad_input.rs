@@ -2,7 +2,8 @@
 //! `pegrl` binary, must exit with code 2 and print one line that names the bad value. The
 //! config cases are generated from the shipped `configs/task.toml` and `configs/sac.toml`:
 //! every float set to NaN and to infinity, every bounded integer set to 10^12, every key
-//! removed (task: no defaults) and an unknown key added to every table.
+//! removed (task: no defaults) and an unknown key added to every table; likewise for the
+//! shipped recipe `configs/recipes/ur5e.toml` (every key required).
 
 use std::path::{Path, PathBuf};
 
@@ -116,6 +117,7 @@ const BOUNDED_TASK: [&str; 4] = [
     "reward.max_steps",
 ];
 const BOUNDED_SAC: [&str; 3] = ["buffer_size", "batch_size", "gradient_steps"];
+const BOUNDED_RECIPE: [&str; 1] = ["demo_episodes"];
 
 /// Cases generated from one shipped config; `command` runs a file in place of it.
 fn generated(
@@ -128,7 +130,11 @@ fn generated(
     let base = shipped(file);
     let mut cases = Vec::new();
     let mut add = |table: toml::Table, names: String| {
-        let p = write(dir, &format!("{}-{file}", cases.len()), &table);
+        let p = write(
+            dir,
+            &format!("{}-{}", cases.len(), file.replace('/', "-")),
+            &table,
+        );
         cases.push(Case {
             args: command(&p),
             names,
@@ -345,7 +351,74 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             &["trace", "--policy", "scripted", "--start", "100"],
             "evaluation start 100",
         ),
+        case(
+            &["train", "--steps", "10"],
+            "train needs --robot or --recipe",
+        ),
+        case(
+            &["study", "--config", "configs/sac.toml"],
+            "--config sets the study's training runs; it needs --train",
+        ),
+        Case {
+            args: train(&["--resume", "--init", &existing], &out("a.mpk")),
+            names: "--resume and --init cannot be combined".into(),
+        },
     ];
+    let recipe = shipped("recipes/ur5e.toml");
+    for (key, value, names) in [
+        (
+            "demonstrator",
+            toml::Value::String("zigzag".into()),
+            "unknown variant `zigzag`, expected `spiral` or `moment`",
+        ),
+        (
+            "robot",
+            toml::Value::String("kuka".into()),
+            "robot = 'kuka' is not a known robot",
+        ),
+        (
+            "steps",
+            toml::Value::Integer(0),
+            "steps = 0 must be at least 1",
+        ),
+        (
+            "steps",
+            toml::Value::Integer(-1),
+            "invalid value: integer `-1`, expected u64",
+        ),
+        (
+            "demo_noise",
+            toml::Value::Float(2.0),
+            "demo_noise = 2 must be in [0, 1]",
+        ),
+    ] {
+        let p = write(
+            dir,
+            &format!("recipe-{}.toml", cases.len()),
+            &with_leaf(&recipe, key, Some(value)),
+        );
+        cases.push(Case {
+            args: strings(&[
+                "train",
+                "--quiet",
+                "--out",
+                &out("r.mpk"),
+                "--recipe",
+                &p.display().to_string(),
+            ]),
+            names: names.into(),
+        });
+    }
+    // The task's shaping discount must be the learner's.
+    let p = write(
+        dir,
+        "task-gamma.toml",
+        &with_leaf(&task, "reward.shaping_gamma", Some(toml::Value::Float(0.9))),
+    );
+    cases.push(Case {
+        args: train(&["--task", &p.display().to_string()], &out("g.mpk")),
+        names: "reward.shaping_gamma = 0.9 in".into(),
+    });
     let f = |x: f64| toml::Value::Float(x);
     task_case(
         "hole.clearance",
@@ -457,6 +530,24 @@ fn every_bad_input_is_one_line_naming_it_and_exit_2() {
     };
     let mut cases = generated(&dir, "task.toml", &BOUNDED_TASK, true, &task_cmd);
     cases.extend(generated(&dir, "sac.toml", &BOUNDED_SAC, false, &sac_cmd));
+    let recipe_cmd = |p: &Path| {
+        let o = dir.join("never-recipe.mpk").display().to_string();
+        strings(&[
+            "train",
+            "--quiet",
+            "--out",
+            &o,
+            "--recipe",
+            &p.display().to_string(),
+        ])
+    };
+    cases.extend(generated(
+        &dir,
+        "recipes/ur5e.toml",
+        &BOUNDED_RECIPE,
+        true,
+        &recipe_cmd,
+    ));
     cases.extend(handwritten(&dir));
     let failures = check_all(&cases);
     eprintln!(

@@ -30,6 +30,7 @@ fn info() -> CheckpointInfo {
         env_name: "pendulum".into(),
         env_steps: 1234,
         task_config: "answer = 42".into(),
+        recipe: Some("robot = \"toy\"".into()),
     }
 }
 
@@ -65,6 +66,7 @@ fn save_load_round_trips_bit_for_bit() {
     let mut agent = trained_agent();
     let meta = agent.save(&path, &info()).unwrap();
     assert_eq!(meta.env_steps, 1234);
+    assert_eq!(meta.recipe.as_deref(), Some("robot = \"toy\""));
     assert!(
         !dir.read_dir().unwrap().any(|e| e
             .unwrap()

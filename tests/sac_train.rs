@@ -2,10 +2,11 @@
 //! fine-tuning from a checkpoint.
 
 use pegrl::Environment;
-use pegrl::classic::{Pendulum, pendulum_config};
+use pegrl::classic::Pendulum;
 use pegrl::sac::checkpoint::read_meta;
 use pegrl::sac::{ReplayBuffer, SacConfig};
 use pegrl::study::eval::evaluate;
+use pegrl::study::pendulum::pendulum_config;
 use pegrl::study::train::{TrainOptions, train, train_with_demonstrator};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -33,6 +34,7 @@ fn pendulum_short_training_beats_random() {
     let mut opts = TrainOptions::new(4000, 1);
     opts.progress = false;
     opts.eval_every = 0;
+    opts.eval_episodes = 10;
     let summary = train(&mut env, &pendulum_config(), &opts).unwrap();
     let ret = summary.final_eval.mean_return;
     eprintln!(

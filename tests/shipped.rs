@@ -72,8 +72,9 @@ fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {
 #[test]
 fn shipped_ur5e_policy_inserts_where_the_hole_has_moved() {
     use pegrl::config::{RobotProfile, default_eval_starts_path, load_eval_starts};
+    use pegrl::sac::Deterministic;
     use pegrl::sim::PegInHoleEnv;
-    use pegrl::study::eval::{Deterministic, evaluate};
+    use pegrl::study::eval::evaluate;
     use pegrl::study::robustness::{Starts, Variant, variant_task};
 
     let nominal = TaskConfig::load(&TaskConfig::default_path()).unwrap();

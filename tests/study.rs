@@ -35,20 +35,18 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
                     env_name: "test".into(),
                     env_steps: 0,
                     task_config: String::new(),
+                    recipe: None,
                 },
             )
             .unwrap();
     }
     let out = dir.join("results");
     let rows = scenarios::run_study(&StudyOptions {
-        train: false,
-        seed: 0,
+        train: None,
         checkpoints: ck.clone(),
         out: out.clone(),
         episodes: 1,
-        ur5e_steps: 0,
-        panda_steps: 0,
-        finetune_steps: 0,
+        task: None,
     })
     .unwrap();
     assert_eq!(
@@ -80,14 +78,11 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
     // A missing checkpoint is a clear error, not a panic.
     std::fs::remove_file(ck.join(scenarios::PANDA_MODEL)).unwrap();
     let err = scenarios::run_study(&StudyOptions {
-        train: false,
-        seed: 0,
+        train: None,
         checkpoints: ck,
         out,
         episodes: 1,
-        ur5e_steps: 0,
-        panda_steps: 0,
-        finetune_steps: 0,
+        task: None,
     })
     .unwrap_err()
     .to_string();

@@ -12,3 +12,7 @@ mod sim_env;
 mod sim_models;
 mod sim_randomize;
 mod study;
+
+/// The binary's allocator, so the tests that train time and behave as `pegrl` does.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;

@@ -117,7 +117,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
         seed: u64,
         device: &B::Device,
     ) -> Result<Self> {
-        config.validate().map_err(Error::Invalid)?;
+        config.validate()?;
         if obs_size == 0 || action_size == 0 {
             return Err(Error::Invalid(format!(
                 "observation and action sizes must be positive, got {obs_size} and {action_size}"
@@ -218,7 +218,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
 
     /// Replace the learning hyperparameters (not the network sizes) of a loaded agent.
     pub fn set_learning_config(&mut self, config: SacConfig) -> Result<()> {
-        config.validate().map_err(Error::Invalid)?;
+        config.validate()?;
         if config.actor_hidden != self.config.actor_hidden
             || config.critic_hidden != self.config.critic_hidden
         {

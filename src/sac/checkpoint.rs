@@ -60,6 +60,10 @@ pub struct CheckpointMeta {
     pub sac: SacConfig,
     /// The task configuration the run used, opaque to the learner (e.g. TOML text).
     pub task_config: String,
+    /// The recipe the run was trained from, opaque to the learner (TOML text); absent in
+    /// checkpoints of runs without one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recipe: Option<String>,
     /// The files of the run that belong with this checkpoint (replay buffer, demonstrations,
     /// log), so a resume can refuse or repair a set whose parts are out of step. `None` for
     /// a checkpoint saved on its own, and in version-1 files.
@@ -111,6 +115,7 @@ pub struct CheckpointInfo {
     pub env_name: String,
     pub env_steps: u64,
     pub task_config: String,
+    pub recipe: Option<String>,
 }
 
 /// How to load a checkpoint.
@@ -221,6 +226,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
             parameter_count: self.actor.num_params() + self.critic.num_params(),
             sac: self.config.clone(),
             task_config: info.task_config.clone(),
+            recipe: info.recipe.clone(),
             companions: None,
         }
     }

@@ -104,9 +104,9 @@ impl SacConfig {
         crate::config::check_finite(&value).map_err(config_err)?;
         // From the text again, not the table: errors then carry the line they come from.
         let config: Self = toml::from_str(text).map_err(message)?;
-        config.validate().map_err(|message| Error::Config {
-            path: origin.to_path_buf(),
-            message,
+        config.validate().map_err(|e| match e {
+            Error::Invalid(message) => config_err(message),
+            other => other,
         })?;
         Ok(config)
     }
@@ -146,9 +146,14 @@ impl SacConfig {
         actor + 2 * (critic + dense(last, 1))
     }
 
-    /// Check ranges once, at the edge; the learner trusts a validated config.
-    pub fn validate(&self) -> std::result::Result<(), String> {
-        self.validate_bounds()?;
+    /// Check ranges once, at the edge; the learner trusts a validated config. A bad value is
+    /// an [`Error::Invalid`] naming its key.
+    pub fn validate(&self) -> Result<()> {
+        self.validate_bounds().map_err(Error::Invalid)?;
+        self.validate_values().map_err(Error::Invalid)
+    }
+
+    fn validate_values(&self) -> std::result::Result<(), String> {
         let positive = [
             ("actor_lr", self.actor_lr),
             ("critic_lr", self.critic_lr),

@@ -10,6 +10,7 @@ pub mod config;
 pub mod distribution;
 pub mod losses;
 pub mod networks;
+pub mod policy;
 pub mod polyak;
 
 pub use agent::{SacAgent, UpdateStats};
@@ -17,3 +18,4 @@ pub use buffer::{Batch, ReplayBuffer, Transition};
 pub use checkpoint::{CheckpointMeta, LoadOptions};
 pub use config::SacConfig;
 pub use networks::Backend;
+pub use policy::{Deterministic, DeterministicAgent};

@@ -5,34 +5,7 @@
 
 use nalgebra::{Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
 
-/// One row of a DH table (lengths in metres, angles in radians).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
-pub struct DhRow {
-    pub a: f64,
-    pub d: f64,
-    pub alpha: f64,
-}
-
-/// Which DH convention a table uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum DhConvention {
-    /// T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i) (UR's published table).
-    Standard,
-    /// T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(q_i) Tz(d_i), Craig's (Franka's published table);
-    /// row i holds (a_{i-1}, d_i, alpha_{i-1}).
-    Modified,
-}
-
-/// A serial arm's DH table plus a fixed flange transform after the last joint.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
-pub struct DhTable {
-    pub convention: DhConvention,
-    pub rows: Vec<DhRow>,
-    /// Extra translation along the last frame's z to the flange (Franka's d_F = 0.107 m).
-    #[serde(default)]
-    pub flange_d: f64,
-}
+pub use crate::config::{DhConvention, DhRow, DhTable};
 
 fn rot_z(q: f64) -> Isometry3<f64> {
     Isometry3::from_parts(

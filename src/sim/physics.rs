@@ -96,42 +96,59 @@ fn scale_servos(model: &mut MjModel, actuators: &[usize], physics: &crate::confi
     }
 }
 
+/// The arm of `profile` in the scene of `task`, compiled by MuJoCo.
+fn load_scene(profile: &RobotProfile, task: &TaskConfig) -> Result<Box<MjModel>> {
+    let path = &profile.model;
+    let robot_xml = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.clone(),
+        source,
+    })?;
+    let xml = scene::compose(&robot_xml, profile, task)?;
+    // All of MuJoCo's message on one line (its element and line number come last); the
+    // scene is composed from the arm's MJCF and the task, so both are named.
+    let model = MjModel::from_xml_string(&xml).map_err(|e| Error::Model {
+        path: path.clone(),
+        message: format!(
+            "with the task's scene: {}",
+            e.to_string()
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ")
+        ),
+    })?;
+    Ok(Box::new(model))
+}
+
+/// Per profile joint: its qpos address, its dof address and its range.
+type JointAddresses = (Vec<usize>, Vec<usize>, Vec<[f64; 2]>);
+
+fn joint_addresses(
+    model: &MjModel,
+    profile: &RobotProfile,
+    path: &std::path::Path,
+) -> Result<JointAddresses> {
+    let mut qpos_adr = Vec::new();
+    let mut dof_adr = Vec::new();
+    let mut joint_range = Vec::new();
+    for name in &profile.joints {
+        let j = id(model, MjtObjBase::mjOBJ_JOINT, name, "joint", path)?;
+        qpos_adr.push(model.jnt_qposadr()[j] as usize);
+        dof_adr.push(model.jnt_dofadr()[j] as usize);
+        joint_range.push(model.jnt_range()[j]);
+    }
+    Ok((qpos_adr, dof_adr, joint_range))
+}
+
 impl Physics {
     /// Load the arm of `profile` into the scene of `task`.
     pub fn new(profile: &RobotProfile, task: &TaskConfig) -> Result<Self> {
         check_mujoco_version()?;
         crate::sim::mjlog::install();
         let path = &profile.model;
-        let robot_xml = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.clone(),
-            source,
-        })?;
-        let xml = scene::compose(&robot_xml, profile, task)?;
-        // All of MuJoCo's message on one line (its element and line number come last); the
-        // scene is composed from the arm's MJCF and the task, so both are named.
-        let model = MjModel::from_xml_string(&xml).map_err(|e| Error::Model {
-            path: path.clone(),
-            message: format!(
-                "with the task's scene: {}",
-                e.to_string()
-                    .split_whitespace()
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            ),
-        })?;
-        let mut model = Box::new(model);
+        let mut model = load_scene(profile, task)?;
         let actuator_ids = actuator_ids(&model, profile, path)?;
         scale_servos(&mut model, &actuator_ids, &task.physics);
-
-        let mut qpos_adr = Vec::new();
-        let mut dof_adr = Vec::new();
-        let mut joint_range = Vec::new();
-        for name in &profile.joints {
-            let j = id(&model, MjtObjBase::mjOBJ_JOINT, name, "joint", path)?;
-            qpos_adr.push(model.jnt_qposadr()[j] as usize);
-            dof_adr.push(model.jnt_dofadr()[j] as usize);
-            joint_range.push(model.jnt_range()[j]);
-        }
+        let (qpos_adr, dof_adr, joint_range) = joint_addresses(&model, profile, path)?;
         let tip_site = id(
             &model,
             MjtObjBase::mjOBJ_SITE,

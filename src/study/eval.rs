@@ -7,19 +7,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{Environment, Outcome};
 use crate::error::{Error, Result};
-use crate::sac::SacAgent;
-use burn::tensor::backend::AutodiffBackend;
 
 pub use crate::env::Policy;
-
-/// The deterministic policy of a SAC agent, `tanh(mean)` (SPEC: evaluation).
-pub struct Deterministic<'a, B: AutodiffBackend>(pub &'a mut SacAgent<B>);
-
-impl<B: AutodiffBackend> Policy for Deterministic<'_, B> {
-    fn act(&mut self, obs: &[f32]) -> Vec<f32> {
-        self.0.act(obs, true)
-    }
-}
 
 impl<F: FnMut(&[f32]) -> Vec<f32>> Policy for F {
     fn act(&mut self, obs: &[f32]) -> Vec<f32> {

@@ -1,12 +1,17 @@
-//! The study: training and evaluation drivers over any [`crate::Environment`], the paper's
-//! transfer scenarios, the benchmark, reports and plots.
+//! The study: the training loop and evaluation over any [`crate::Environment`], training
+//! recipes and their driver, the paper's transfer scenarios and their report, robustness,
+//! the benchmarks (arms and Pendulum), traces, media and plots.
 
 pub mod bench;
+pub mod driver;
 pub mod dynamics;
 pub mod eval;
 pub mod heatmap;
 pub mod media;
+pub mod pendulum;
 pub mod plots;
+pub mod recipe;
+pub mod report;
 pub mod robustness;
 pub mod run_files;
 pub mod scenarios;

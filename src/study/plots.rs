@@ -6,6 +6,7 @@
 use std::path::Path;
 use std::sync::Once;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
@@ -83,64 +84,84 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
             root.draw(&Text::new(b.label.clone(), (px, py + 8), style))
                 .map_err(|e| plot_error(path, e))?;
         }
-        for (i, b) in bars.iter().enumerate() {
-            let x = i as f64;
-            let (ours, paper) = if k == 0 {
-                (b.success_pct, b.paper_success_pct)
-            } else {
-                (b.mean_steps, b.paper_mean_steps)
-            };
-            let colour = if b.scripted { SCRIPT } else { OURS };
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(x + 0.12, 0.0), (x + 0.5, ours)],
-                    colour.filled(),
-                )))
-                .map_err(|e| plot_error(path, e))?;
-            if let Some(p) = paper {
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(x + 0.5, 0.0), (x + 0.88, p)],
-                        PAPER.filled(),
-                    )))
-                    .map_err(|e| plot_error(path, e))?;
-            }
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    format!("{ours:.0}"),
-                    (x + 0.16, ours + top * 0.01),
-                    ("sans-serif", 14),
-                )))
-                .map_err(|e| plot_error(path, e))?;
-        }
+        draw_bars(path, &mut chart, bars, k == 0, top)?;
         if k == 0 {
-            for (name, colour) in [
-                ("pegrl", OURS),
-                ("scripted search", SCRIPT),
-                ("paper", PAPER),
-            ] {
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(0.0, 0.0), (0.0, 0.0)],
-                        colour.filled(),
-                    )))
-                    .map_err(|e| plot_error(path, e))?
-                    .label(name)
-                    .legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled())
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(|e| plot_error(path, e))?;
+            draw_legend(path, &mut chart)?;
         }
     }
     root.present().map_err(|e| plot_error(path, e))?;
+    Ok(())
+}
+
+/// The chart of one panel of [`scenario_bars`].
+type BarChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Each scenario's bar (ours or the script's), the paper's beside it, our figure on top;
+/// `success`: the success panel, else the mean-steps one.
+fn draw_bars<'a, 'b: 'a>(
+    path: &Path,
+    chart: &mut BarChart<'a, 'b>,
+    bars: &[ScenarioBar],
+    success: bool,
+    top: f64,
+) -> Result<()> {
+    for (i, b) in bars.iter().enumerate() {
+        let x = i as f64;
+        let (ours, paper) = if success {
+            (b.success_pct, b.paper_success_pct)
+        } else {
+            (b.mean_steps, b.paper_mean_steps)
+        };
+        let colour = if b.scripted { SCRIPT } else { OURS };
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x + 0.12, 0.0), (x + 0.5, ours)],
+                colour.filled(),
+            )))
+            .map_err(|e| plot_error(path, e))?;
+        if let Some(p) = paper {
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x + 0.5, 0.0), (x + 0.88, p)],
+                    PAPER.filled(),
+                )))
+                .map_err(|e| plot_error(path, e))?;
+        }
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("{ours:.0}"),
+                (x + 0.16, ours + top * 0.01),
+                ("sans-serif", 14),
+            )))
+            .map_err(|e| plot_error(path, e))?;
+    }
+    Ok(())
+}
+
+fn draw_legend<'a, 'b: 'a>(path: &Path, chart: &mut BarChart<'a, 'b>) -> Result<()> {
+    for (name, colour) in [
+        ("pegrl", OURS),
+        ("scripted search", SCRIPT),
+        ("paper", PAPER),
+    ] {
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(0.0, 0.0), (0.0, 0.0)],
+                colour.filled(),
+            )))
+            .map_err(|e| plot_error(path, e))?
+            .label(name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| plot_error(path, e))?;
     Ok(())
 }
 

@@ -15,10 +15,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{EpisodeStart, RobotProfile, TaskConfig, load_eval_starts};
 use crate::error::{Error, Result};
+use crate::sac::Deterministic;
 use crate::sim::PegInHoleEnv;
 use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
 use crate::sim::task::sample_start;
-use crate::study::eval::{Deterministic, EvalReport, evaluate};
+use crate::study::eval::{EvalReport, evaluate};
 use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, UR5E_MODEL, load_agent};
 use crate::study::stats::wilson_interval;
 

@@ -128,18 +128,7 @@ fn top_view(
         .map(|r| (r.tip.x * 1e3, r.tip.y * 1e3))
         .collect();
     let hole_mm = info.hole_radius * 1e3;
-    let (cx, cy, half) = match zoom {
-        Some(h) => (0.0, 0.0, h),
-        None => {
-            let (mut lo, mut hi) = ((-hole_mm, -hole_mm), (hole_mm, hole_mm));
-            for &(x, y) in &pts {
-                lo = (lo.0.min(x), lo.1.min(y));
-                hi = (hi.0.max(x), hi.1.max(y));
-            }
-            let half = 0.55 * (hi.0 - lo.0).max(hi.1 - lo.1);
-            (0.5 * (lo.0 + hi.0), 0.5 * (lo.1 + hi.1), half)
-        }
-    };
+    let (cx, cy, half) = view_window(&pts, hole_mm, zoom);
     let caption = match zoom {
         Some(h) => format!("from above, ±{h:.0} mm around the hole"),
         None => "tip path from above (mm)".to_string(),
@@ -182,20 +171,7 @@ fn top_view(
     }
     // Plotters pins points outside the axes to the border: draw only what lies inside.
     let inside = |&(x, y): &(f64, f64)| (x - cx).abs() <= half && (y - cy).abs() <= half;
-    let style = PATH.stroke_width(2);
-    for (k, run) in runs_inside(&pts, inside).into_iter().enumerate() {
-        let drawn = chart
-            .draw_series(LineSeries::new(run.clone(), style))
-            .map_err(e)?;
-        if k == 0 {
-            drawn
-                .label("tip path")
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
-        }
-        chart
-            .draw_series(run.into_iter().map(|p| Circle::new(p, 2, PATH.filled())))
-            .map_err(e)?;
-    }
+    draw_tip_path(path, &mut chart, runs_inside(&pts, inside))?;
     let offset = (gx * gx + gy * gy).sqrt();
     chart
         .draw_series(std::iter::once(Cross::new(
@@ -217,6 +193,47 @@ fn top_view(
         .label_font(("sans-serif", 13))
         .draw()
         .map_err(e)?;
+    Ok(())
+}
+
+/// The centre and half-width of the top view (mm): `zoom` around the hole, or the whole
+/// path and the hole.
+fn view_window(pts: &[(f64, f64)], hole_mm: f64, zoom: Option<f64>) -> (f64, f64, f64) {
+    match zoom {
+        Some(h) => (0.0, 0.0, h),
+        None => {
+            let (mut lo, mut hi) = ((-hole_mm, -hole_mm), (hole_mm, hole_mm));
+            for &(x, y) in pts {
+                lo = (lo.0.min(x), lo.1.min(y));
+                hi = (hi.0.max(x), hi.1.max(y));
+            }
+            let half = 0.55 * (hi.0 - lo.0).max(hi.1 - lo.1);
+            (0.5 * (lo.0 + hi.0), 0.5 * (lo.1 + hi.1), half)
+        }
+    }
+}
+
+/// The tip's path, run by run (the parts inside the view), with a dot per step.
+fn draw_tip_path<'a, 'b: 'a>(
+    path: &Path,
+    chart: &mut Chart2d<'a, 'b>,
+    runs: Vec<Vec<(f64, f64)>>,
+) -> Result<()> {
+    let e = |x: DrawingAreaErrorKind<_>| plot_error(path, x);
+    let style = PATH.stroke_width(2);
+    for (k, run) in runs.into_iter().enumerate() {
+        let drawn = chart
+            .draw_series(LineSeries::new(run.clone(), style))
+            .map_err(e)?;
+        if k == 0 {
+            drawn
+                .label("tip path")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        }
+        chart
+            .draw_series(run.into_iter().map(|p| Circle::new(p, 2, PATH.filled())))
+            .map_err(e)?;
+    }
     Ok(())
 }
 

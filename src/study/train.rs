@@ -27,24 +27,18 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use super::eval::{Deterministic, EvalReport, evaluate, validate};
+use super::eval::{EvalReport, evaluate, validate};
+use super::recipe::{Recipe, demo_episodes_error, demo_noise_error};
 use super::run_files::{RunFiles, SetState};
 use crate::durable::RunLock;
 use crate::env::{Environment, Outcome, Policy, Step};
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::{CheckpointInfo, CheckpointMeta, read_meta};
 use crate::sac::{
-    Backend, Batch, LoadOptions, ReplayBuffer, SacAgent, SacConfig, Transition, UpdateStats,
+    Backend, Batch, Deterministic, LoadOptions, ReplayBuffer, SacAgent, SacConfig, Transition,
+    UpdateStats,
 };
 
-/// Default demonstrations for a run from scratch on the peg-in-hole task: 50 scripted
-/// episodes (≈ 5k transitions) with action noise of std 0.1.
-pub const DEMO_EPISODES: usize = 50;
-pub const DEMO_NOISE: f32 = 0.1;
-/// Upper bound of `--demos` (each episode reserves 1000 transitions, 234 kB on the arms).
-pub const MAX_DEMO_EPISODES: usize = 1_000;
-/// Upper bound of `--demo-noise`, in action units (actions are clipped to [−1, 1]).
-pub const MAX_DEMO_NOISE: f32 = 1.0;
 /// Transitions reserved per demonstration episode (the arms' episodes end by 200).
 const DEMO_EPISODE_CAPACITY: usize = 1000;
 
@@ -75,6 +69,8 @@ pub struct TrainOptions {
     pub env_name: String,
     /// Opaque task configuration stored in checkpoints.
     pub task_config: String,
+    /// The run's recipe (TOML text), stored in checkpoints; `None` for a run without one.
+    pub recipe: Option<String>,
     /// Show an indicatif progress bar.
     pub progress: bool,
     /// Not on resume: episodes of the demonstrator (see [`train_with_demonstrator`]) put in
@@ -137,25 +133,37 @@ pub fn best_path(out: &Path) -> PathBuf {
 }
 
 impl TrainOptions {
+    /// A run of `steps` with the default recipe's intervals and demonstrations.
     pub fn new(steps: u64, seed: u64) -> Self {
-        Self {
+        Self::from_recipe(&Recipe {
             steps,
             seed,
+            ..Recipe::default()
+        })
+    }
+
+    /// The options `recipe` fixes (its `init` included); the files, the environment's name
+    /// and task text are the caller's.
+    pub fn from_recipe(recipe: &Recipe) -> Self {
+        Self {
+            steps: recipe.steps,
+            seed: recipe.seed,
             out: None,
             log: None,
-            eval_every: 10_000,
-            eval_episodes: 10,
-            checkpoint_every: 50_000,
-            init: None,
+            eval_every: recipe.eval_every,
+            eval_episodes: recipe.eval_episodes,
+            checkpoint_every: recipe.checkpoint_every,
+            init: recipe.init.clone(),
             keep_optimizer: false,
             resume: false,
             env_name: String::new(),
             task_config: String::new(),
+            recipe: None,
             progress: true,
-            demo_episodes: 0,
-            demo_noise: 0.0,
+            demo_episodes: recipe.demo_episodes,
+            demo_noise: recipe.demo_noise,
             keep_best: false,
-            critic_only_until: 0,
+            critic_only_until: recipe.critic_only_until,
             accept_changes: false,
             stop: None,
         }
@@ -309,7 +317,7 @@ pub fn train_with_demonstrator(
 
 /// Options checked before anything is opened: each error names the flag it comes from.
 fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions) -> Result<()> {
-    config.validate().map_err(Error::Invalid)?;
+    config.validate()?;
     if opts.eval_episodes == 0 || opts.eval_episodes > env.eval_starts() {
         return Err(Error::Invalid(format!(
             "eval_episodes {} must be in 1..={} (the environment's fixed starts)",
@@ -340,17 +348,11 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
             "--keep-optimizer keeps the optimizer of --init's checkpoint; it needs --init".into(),
         ));
     }
-    if opts.demo_episodes > MAX_DEMO_EPISODES {
-        return Err(Error::Invalid(format!(
-            "--demos {} exceeds its upper bound {MAX_DEMO_EPISODES}",
-            opts.demo_episodes
-        )));
+    if let Some(e) = demo_episodes_error(opts.demo_episodes) {
+        return Err(Error::Invalid(format!("--demos {e}")));
     }
-    if !(0.0..=MAX_DEMO_NOISE).contains(&opts.demo_noise) {
-        return Err(Error::Invalid(format!(
-            "--demo-noise {} must be in [0, {MAX_DEMO_NOISE}] (action units)",
-            opts.demo_noise
-        )));
+    if let Some(e) = demo_noise_error(opts.demo_noise) {
+        return Err(Error::Invalid(format!("--demo-noise {e}")));
     }
     Ok(())
 }
@@ -626,6 +628,7 @@ impl<'a> Run<'a> {
             env_name: self.opts.env_name.clone(),
             env_steps: steps,
             task_config: self.opts.task_config.clone(),
+            recipe: self.opts.recipe.clone(),
         }
     }
 

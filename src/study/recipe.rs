@@ -1,0 +1,201 @@
+//! Training recipes: everything that defines a training run (robot, starting point, length,
+//! demonstrations, critic-only phase, evaluation and checkpoint intervals, seed, and the task
+//! and SAC files), as data: `configs/recipes/*.toml`, or [`Recipe::default`] for a
+//! `pegrl train` without `--recipe`. Flags override a recipe's values one by one.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{RobotProfile, project_root};
+use crate::error::{Error, Result};
+use crate::sim::scripted::ScriptParams;
+
+/// Upper bound of `demo_episodes` (each episode reserves 1000 transitions, 234 kB on the arms).
+pub const MAX_DEMO_EPISODES: usize = 1_000;
+/// Upper bound of `demo_noise`, in action units (actions are clipped to [−1, 1]).
+pub const MAX_DEMO_NOISE: f32 = 1.0;
+
+/// The scripted search whose episodes are the demonstrations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Demonstrator {
+    /// Spiral search around the given goal.
+    Spiral,
+    /// Moment-guided search (spiral where the moment says nothing).
+    Moment,
+}
+
+impl Demonstrator {
+    pub fn params(self) -> ScriptParams {
+        match self {
+            Demonstrator::Spiral => ScriptParams::spiral(),
+            Demonstrator::Moment => ScriptParams::moment(),
+        }
+    }
+}
+
+/// One training run's definition. In a file every key is required but `init`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recipe {
+    /// Robot profile name (`configs/robots/<robot>.toml`).
+    pub robot: String,
+    /// Fine-tune from this checkpoint's weights; absent: from scratch. In `pegrl study
+    /// --train`, the study folder's checkpoint of the same file name (trained first).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<PathBuf>,
+    /// Total environment steps (demonstrations included).
+    pub steps: u64,
+    pub seed: u64,
+    /// Periodic deterministic evaluation (and validation, for the best agent) every N steps.
+    pub eval_every: u64,
+    /// Fixed starts per periodic evaluation, and validation starts.
+    pub eval_episodes: usize,
+    /// Checkpoint set every N steps.
+    pub checkpoint_every: u64,
+    pub demonstrator: Demonstrator,
+    /// Episodes of the demonstrator put in their own buffer before the first step.
+    pub demo_episodes: usize,
+    /// Standard deviation of the Gaussian noise on each demonstrated action (action units).
+    pub demo_noise: f32,
+    /// Gradient steps up to this env step update the critics only (0: off).
+    pub critic_only_until: u64,
+    /// Task configuration file; a relative path is taken from the project root.
+    pub task: PathBuf,
+    /// SAC hyperparameter file; a relative path is taken from the project root.
+    pub sac: PathBuf,
+}
+
+impl Default for Recipe {
+    /// `pegrl train` without `--recipe`, and the library's training defaults.
+    fn default() -> Self {
+        Self {
+            robot: "ur5e".into(),
+            init: None,
+            steps: 200_000,
+            seed: 0,
+            eval_every: 10_000,
+            eval_episodes: 20,
+            checkpoint_every: 5_000,
+            demonstrator: Demonstrator::Spiral,
+            demo_episodes: 50,
+            demo_noise: 0.1,
+            critic_only_until: 0,
+            task: "configs/task.toml".into(),
+            sac: "configs/sac.toml".into(),
+        }
+    }
+}
+
+/// Why `demo_episodes` is out of range, if it is (shared by the recipe and the loop's checks).
+pub fn demo_episodes_error(n: usize) -> Option<String> {
+    (n > MAX_DEMO_EPISODES).then(|| format!("{n} exceeds its upper bound {MAX_DEMO_EPISODES}"))
+}
+
+/// Why `demo_noise` is out of range, if it is.
+pub fn demo_noise_error(noise: f32) -> Option<String> {
+    (!(0.0..=MAX_DEMO_NOISE).contains(&noise))
+        .then(|| format!("{noise} must be in [0, {MAX_DEMO_NOISE}] (action units)"))
+}
+
+/// Recipe text on one line, `robot = "ur5e", steps = 110000, …` (for `pegrl eval`).
+pub fn one_line(text: &str) -> String {
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect();
+    lines.join(", ")
+}
+
+impl Recipe {
+    /// The shipped recipe files, in the order `pegrl study --train` runs them (the
+    /// fine-tuning after the agent it starts from).
+    pub fn shipped_paths() -> [PathBuf; 3] {
+        ["ur5e", "panda", "panda_from_ur5e"]
+            .map(|name| project_root().join(format!("configs/recipes/{name}.toml")))
+    }
+
+    /// Read and validate a recipe file (unknown or missing keys and bad values are errors
+    /// naming the key).
+    pub fn load(path: &Path) -> Result<Self> {
+        let recipe: Self = crate::config::parse(path)?;
+        recipe.validate(path)?;
+        Ok(recipe)
+    }
+
+    /// Parse recipe text as stored in a checkpoint.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        crate::config::parse_str(text, Path::new("<recipe>"))
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        // A flat struct of numbers, strings and paths: serializing it cannot fail.
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// The name a run of this recipe is known by: its file's stem.
+    pub fn name(path: &Path) -> String {
+        path.file_stem()
+            .map_or("recipe".into(), |s| s.to_string_lossy().into_owned())
+    }
+
+    /// `path` from the project root when relative.
+    pub fn resolve(path: &Path) -> PathBuf {
+        if path.is_relative() {
+            project_root().join(path)
+        } else {
+            path.to_path_buf()
+        }
+    }
+
+    fn validate(&self, path: &Path) -> Result<()> {
+        let bad = |message: String| Error::Config {
+            path: path.to_path_buf(),
+            message,
+        };
+        if !RobotProfile::path_for(&self.robot).is_file() {
+            return Err(bad(format!(
+                "robot = '{}' is not a known robot (known: {})",
+                self.robot,
+                RobotProfile::available().join(", ")
+            )));
+        }
+        if self.steps == 0 {
+            return Err(bad("steps = 0 must be at least 1".into()));
+        }
+        if self.eval_episodes == 0 {
+            return Err(bad("eval_episodes = 0 must be at least 1".into()));
+        }
+        if let Some(e) = demo_episodes_error(self.demo_episodes) {
+            return Err(bad(format!("demo_episodes = {e}")));
+        }
+        if let Some(e) = demo_noise_error(self.demo_noise) {
+            return Err(bad(format!("demo_noise = {e}")));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_recipes_load_and_round_trip() {
+        for path in Recipe::shipped_paths() {
+            let r = Recipe::load(&path).unwrap();
+            assert_eq!(Recipe::from_toml_str(&r.to_toml_string()).unwrap(), r);
+        }
+    }
+
+    #[test]
+    fn default_round_trips_and_names_every_key() {
+        let r = Recipe::default();
+        let text = r.to_toml_string();
+        assert_eq!(Recipe::from_toml_str(&text).unwrap(), r);
+        let line = one_line(&text);
+        assert!(line.contains(", demonstrator = \"spiral\", "), "{line}");
+    }
+}

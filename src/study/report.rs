@@ -1,0 +1,150 @@
+//! The study's report: the scenario table (terminal and Markdown), JSON, the training-runs
+//! table, the arm-dynamics table and both charts.
+
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::study::dynamics::ArmResponse;
+use crate::study::plots::{self, ScenarioBar};
+use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, StudyRow, UR5E_MODEL};
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("–".into(), |x| format!("{x:.digits$}"))
+}
+
+/// The Markdown table of the study.
+pub fn markdown_table(rows: &[StudyRow]) -> String {
+    let mut s = String::from(
+        "| # | scenario | success % | mean steps | mean steps (successful) | peak force mean / max (N) | collisions | timeouts | paper success % | paper mean steps |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let e = &r.report;
+        let (id, paper_s, paper_m) = match &r.scenario {
+            Some(sc) => (sc.id.to_string(), sc.paper_success_pct, sc.paper_mean_steps),
+            None => ("–".into(), None, None),
+        };
+        let paper_s = fmt_opt(paper_s, 2);
+        s += &format!(
+            "| {id} | {} | {:.0} | {:.1} | {} | {:.1} / {:.1} | {} | {} | {paper_s} | {} |\n",
+            r.label,
+            e.success_rate_pct,
+            e.mean_steps,
+            fmt_opt(e.mean_steps_success, 1),
+            e.mean_peak_force,
+            e.max_peak_force,
+            e.collisions,
+            e.timeouts,
+            fmt_opt(paper_m, 0),
+        );
+    }
+    s
+}
+
+/// Table (stdout + Markdown), JSON and both charts into `out`.
+pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result<()> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Write { path, source }
+    };
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let table = markdown_table(rows);
+    println!("{table}");
+    let md = out.join("study.md");
+    std::fs::write(&md, &table).map_err(io(&md))?;
+    let json = out.join("study.json");
+    let text = serde_json::to_string_pretty(rows).map_err(|e| Error::Invalid(e.to_string()))?;
+    std::fs::write(&json, text).map_err(io(&json))?;
+    let bars: Vec<ScenarioBar> = rows
+        .iter()
+        .map(|r| ScenarioBar {
+            label: r.short_label.clone(),
+            success_pct: r.report.success_rate_pct,
+            mean_steps: r.report.mean_steps,
+            paper_success_pct: r.scenario.as_ref().and_then(|s| s.paper_success_pct),
+            paper_mean_steps: r.scenario.as_ref().and_then(|s| s.paper_mean_steps),
+            scripted: r.scenario.is_none(),
+        })
+        .collect();
+    plots::scenario_bars(&out.join("scenarios.png"), &bars)?;
+    let mut curves = Vec::new();
+    for (file, label) in [
+        (UR5E_MODEL, "UR5e from scratch"),
+        (PANDA_MODEL, "Panda from scratch"),
+        (FINETUNED_MODEL, "Panda fine-tuned from UR5e"),
+    ] {
+        let csv = checkpoints.join(file).with_extension("csv");
+        if csv.is_file() {
+            curves.push(plots::read_training_csv(&csv, label)?);
+        } else {
+            eprintln!("no training log {} (curve skipped)", csv.display());
+        }
+    }
+    let runs = training_table(&curves);
+    println!("{runs}");
+    let runs_md = out.join("training.md");
+    std::fs::write(&runs_md, &runs).map_err(io(&runs_md))?;
+    plots::training_curves(&out.join("training_curves.png"), &curves)?;
+    eprintln!(
+        "wrote {}, {}, scenarios.png and training_curves.png in {}",
+        md.display(),
+        json.display(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// Training runs: total steps, first step at which the periodic evaluation reached 95 % and
+/// 99 %, and the last evaluation.
+pub fn training_table(curves: &[plots::TrainingCurve]) -> String {
+    let mut s = String::from(
+        "| run | env steps | first periodic eval ≥ 95 % at step | first ≥ 99 % | last periodic eval success % | steps/s (last segment) |\n|---|---|---|---|---|---|\n",
+    );
+    for c in curves {
+        let at = |p: f64| {
+            c.first_reaching(p)
+                .map_or("not reached".to_string(), |v| format!("{v:.0}"))
+        };
+        s += &format!(
+            "| {} | {:.0} | {} | {} | {} | {} |\n",
+            c.label,
+            c.last_step(),
+            at(95.0),
+            at(99.0),
+            c.eval_success
+                .last()
+                .map_or("–".into(), |p| format!("{:.0}", p.1)),
+            c.steps_per_s.map_or("–".into(), |v| format!("{v:.0}")),
+        );
+    }
+    s
+}
+
+/// The arms' measured responses as a Markdown table, printed and written to `out/arms.md`.
+pub fn write_arms(out: &Path, arms: &[ArmResponse]) -> Result<()> {
+    let s = arms_table(arms);
+    println!("{s}");
+    let path = out.join("arms.md");
+    std::fs::write(&path, &s).map_err(|source| Error::Write {
+        path: path.clone(),
+        source,
+    })
+}
+
+/// How far each arm follows a lateral target and how stiff it is in contact.
+pub fn arms_table(arms: &[ArmResponse]) -> String {
+    let mut s = String::from(
+        "| arm | lateral target followed after 1 / 2 / 5 learning steps | contact stiffness (N per mm commanded) |\n|---|---|---|\n",
+    );
+    for a in arms {
+        s += &format!(
+            "| {} | {:.0} % / {:.0} % / {:.0} % | {:.1} |\n",
+            a.robot,
+            100.0 * a.lateral_follow[0],
+            100.0 * a.lateral_follow[1],
+            100.0 * a.lateral_follow[2],
+            a.contact_stiffness
+        );
+    }
+    s
+}
