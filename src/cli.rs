@@ -108,7 +108,7 @@ pub struct TrainArgs {
     pub demos: Option<usize>,
     /// Gaussian noise (std, in action units) added to the demonstrated actions.
     #[arg(long)]
-    pub demo_noise: Option<f32>,
+    pub demo_noise: Option<f64>,
     /// The scripted search that demonstrates.
     #[arg(long, value_enum)]
     pub demonstrator: Option<Demonstrator>,

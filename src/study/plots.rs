@@ -93,15 +93,15 @@ pub fn scenario_bars(path: &Path, bars: &[ScenarioBar]) -> Result<()> {
     Ok(())
 }
 
-/// The chart of one panel of [`scenario_bars`].
-type BarChart<'a, 'b> =
+/// A chart of f64 by f64 (the panels of [`scenario_bars`] and [`training_curves`]).
+type Chart2d<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// Each scenario's bar (ours or the script's), the paper's beside it, our figure on top;
 /// `success`: the success panel, else the mean-steps one.
 fn draw_bars<'a, 'b: 'a>(
     path: &Path,
-    chart: &mut BarChart<'a, 'b>,
+    chart: &mut Chart2d<'a, 'b>,
     bars: &[ScenarioBar],
     success: bool,
     top: f64,
@@ -139,7 +139,7 @@ fn draw_bars<'a, 'b: 'a>(
     Ok(())
 }
 
-fn draw_legend<'a, 'b: 'a>(path: &Path, chart: &mut BarChart<'a, 'b>) -> Result<()> {
+fn draw_legend<'a, 'b: 'a>(path: &Path, chart: &mut Chart2d<'a, 'b>) -> Result<()> {
     for (name, colour) in [
         ("pegrl", OURS),
         ("scripted search", SCRIPT),
@@ -154,6 +154,11 @@ fn draw_legend<'a, 'b: 'a>(path: &Path, chart: &mut BarChart<'a, 'b>) -> Result<
             .label(name)
             .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], colour.filled()));
     }
+    legend_lower_right(path, chart)
+}
+
+/// The series' legend in the lower right corner of a chart.
+fn legend_lower_right<'a, 'b: 'a>(path: &Path, chart: &mut Chart2d<'a, 'b>) -> Result<()> {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::LowerRight)
@@ -329,14 +334,7 @@ pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
                     PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(|e| plot_error(path, e))?;
+        legend_lower_right(path, &mut chart)?;
     }
     root.present().map_err(|e| plot_error(path, e))?;
     Ok(())

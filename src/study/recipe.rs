@@ -58,7 +58,7 @@ pub struct Recipe {
     /// Episodes of the demonstrator put in their own buffer before the first step.
     pub demo_episodes: usize,
     /// Standard deviation of the Gaussian noise on each demonstrated action (action units).
-    pub demo_noise: f32,
+    pub demo_noise: f64,
     /// Gradient steps up to this env step update the critics only (0: off).
     pub critic_only_until: u64,
     /// Task configuration file; a relative path is taken from the project root.
@@ -171,7 +171,7 @@ impl Recipe {
         if let Some(e) = demo_episodes_error(self.demo_episodes) {
             return Err(bad(format!("demo_episodes = {e}")));
         }
-        if let Some(e) = demo_noise_error(self.demo_noise) {
+        if let Some(e) = demo_noise_error(self.demo_noise as f32) {
             return Err(bad(format!("demo_noise = {e}")));
         }
         Ok(())

@@ -161,7 +161,7 @@ impl TrainOptions {
             recipe: None,
             progress: true,
             demo_episodes: recipe.demo_episodes,
-            demo_noise: recipe.demo_noise,
+            demo_noise: recipe.demo_noise as f32,
             keep_best: false,
             critic_only_until: recipe.critic_only_until,
             accept_changes: false,
