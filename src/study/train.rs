@@ -1000,16 +1000,14 @@ struct Episode {
     len: u64,
 }
 
-/// The first loss of `stats` that is NaN or infinite (the actor's is NaN by design in a
-/// critic-only step).
+/// The first loss of `stats` that is NaN or infinite (the actor's and the entropy
+/// coefficient's are NaN by design in a critic-only step: neither is computed).
 fn non_finite_loss(stats: &UpdateStats, critic_only: bool) -> Option<String> {
+    let skipped = |loss: f32| if critic_only { 0.0 } else { loss };
     let losses = [
         ("critic loss", stats.critic_loss),
-        (
-            "actor loss",
-            if critic_only { 0.0 } else { stats.actor_loss },
-        ),
-        ("entropy coefficient loss", stats.entropy_coef_loss),
+        ("actor loss", skipped(stats.actor_loss)),
+        ("entropy coefficient loss", skipped(stats.entropy_coef_loss)),
         ("entropy coefficient α", stats.alpha),
     ];
     losses
