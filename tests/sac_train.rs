@@ -2,16 +2,17 @@
 //! fine-tuning from a checkpoint.
 
 use pegrl::Environment;
-use pegrl::classic::{Pendulum, pendulum_config};
+use pegrl::classic::Pendulum;
 use pegrl::sac::checkpoint::LoadOptions;
 use pegrl::sac::checkpoint::read_meta;
 use pegrl::sac::{Backend, ReplayBuffer, SacAgent, SacConfig};
 use pegrl::study::eval::evaluate;
-
-use crate::sac_agent::fingerprint;
+use pegrl::study::pendulum::pendulum_config;
 use pegrl::study::train::{TrainOptions, train, train_with_demonstrator};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+
+use crate::sac_agent::fingerprint;
 
 fn tmp_dir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("pegrl-train-{name}-{}", std::process::id()));
@@ -36,6 +37,7 @@ fn pendulum_short_training_beats_random() {
     let mut opts = TrainOptions::new(4000, 1);
     opts.progress = false;
     opts.eval_every = 0;
+    opts.eval_episodes = 10;
     let summary = train(&mut env, &pendulum_config(), &opts).unwrap();
     let ret = summary.final_eval.mean_return;
     eprintln!(
