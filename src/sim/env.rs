@@ -472,35 +472,25 @@ impl Environment for PegInHoleEnv {
             self.observe()
         };
         let tip = self.tip();
-        let cfg = &self.task.reward;
         let force_error = Vector3::new(0.0, 0.0, self.task.controller.force_goal) - self.force;
-        let mut reward = task::dense_reward(cfg, &task::true_goal(&self.task), &tip, &force_error);
-        let outcome = if unstable {
-            Some(Outcome::Unstable)
-        } else if contact || peak > cfg.force_limit {
-            Some(Outcome::Collision)
-        } else if task::inserted(&self.task, &tip) {
-            Some(Outcome::Success)
-        } else if self.stats.steps >= cfg.max_steps {
-            Some(Outcome::Timeout)
-        } else {
-            None
-        };
-        let terminal = matches!(
-            outcome,
-            Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
+        let outcome = task::outcome(
+            &self.task,
+            &task::StepEvents {
+                unstable,
+                contact,
+                peak_force: peak,
+                steps: self.stats.steps,
+            },
+            &tip,
         );
-        reward += task::shaping_reward(cfg, &tip_before, &tip, terminal);
-        reward += task::force_excess_reward(cfg, episode_peak_before, self.stats.peak_force);
-        reward += match outcome {
-            Some(Outcome::Success) => cfg.success_bonus,
-            Some(Outcome::Collision) | Some(Outcome::Unstable) => cfg.collision_penalty,
-            Some(Outcome::Timeout) => cfg.timeout_penalty,
-            None => 0.0,
+        let motion = task::StepMotion {
+            tip_before,
+            tip,
+            force_error,
+            episode_peak_before,
+            episode_peak_after: self.stats.peak_force,
         };
-        if !reward.is_finite() {
-            reward = cfg.collision_penalty;
-        }
+        let reward = task::step_reward(&self.task, &motion, outcome);
         self.done = outcome.is_some();
         Step {
             observation,

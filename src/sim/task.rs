@@ -6,6 +6,8 @@
 use nalgebra::Vector3;
 use rand::Rng;
 
+use crate::env::Outcome;
+
 use crate::config::{
     EpisodeStart, ObservationConfig, RandomizeConfig, RewardConfig, StartConfig, TaskConfig,
 };
@@ -89,6 +91,71 @@ pub fn dense_reward(
 pub fn force_excess_reward(cfg: &RewardConfig, peak_before: f64, peak_after: f64) -> f64 {
     let excess = |f: f64| f.clamp(cfg.force_soft_limit, cfg.force_limit) - cfg.force_soft_limit;
     -cfg.alpha_force_excess * (excess(peak_after) - excess(peak_before)).max(0.0)
+}
+
+/// What happened in one learning step that decides its outcome.
+#[derive(Debug, Clone, Copy)]
+pub struct StepEvents {
+    /// The physics went unstable (MuJoCo warning or non-finite state).
+    pub unstable: bool,
+    /// A link touched the scene.
+    pub contact: bool,
+    /// The step's peak contact force (N).
+    pub peak_force: f64,
+    /// Learning steps of the episode so far, this one included.
+    pub steps: usize,
+}
+
+/// The episode's outcome after a step, or `None` while it goes on; in this order of precedence:
+/// unstable, collision (a link contact or a force above the limit), success, timeout.
+pub fn outcome(task: &TaskConfig, e: &StepEvents, tip: &Vector3<f64>) -> Option<Outcome> {
+    if e.unstable {
+        Some(Outcome::Unstable)
+    } else if e.contact || e.peak_force > task.reward.force_limit {
+        Some(Outcome::Collision)
+    } else if inserted(task, tip) {
+        Some(Outcome::Success)
+    } else if e.steps >= task.reward.max_steps {
+        Some(Outcome::Timeout)
+    } else {
+        None
+    }
+}
+
+/// Where the tip went in one learning step and what force it met, for the reward.
+#[derive(Debug, Clone, Copy)]
+pub struct StepMotion {
+    pub tip_before: Vector3<f64>,
+    pub tip: Vector3<f64>,
+    /// F_g − F_m at the step's end (N).
+    pub force_error: Vector3<f64>,
+    /// The episode's running peak force before and after the step (N).
+    pub episode_peak_before: f64,
+    pub episode_peak_after: f64,
+}
+
+/// A step's reward: the dense cost, the shaping term, the gentle-contact cost and the
+/// outcome's bonus or penalty. A non-finite sum counts as a collision.
+pub fn step_reward(task: &TaskConfig, m: &StepMotion, outcome: Option<Outcome>) -> f64 {
+    let cfg = &task.reward;
+    let terminal = matches!(
+        outcome,
+        Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
+    );
+    let reward = dense_reward(cfg, &true_goal(task), &m.tip, &m.force_error)
+        + shaping_reward(cfg, &m.tip_before, &m.tip, terminal)
+        + force_excess_reward(cfg, m.episode_peak_before, m.episode_peak_after)
+        + match outcome {
+            Some(Outcome::Success) => cfg.success_bonus,
+            Some(Outcome::Collision | Outcome::Unstable) => cfg.collision_penalty,
+            Some(Outcome::Timeout) => cfg.timeout_penalty,
+            None => 0.0,
+        };
+    if reward.is_finite() {
+        reward
+    } else {
+        cfg.collision_penalty
+    }
 }
 
 /// Shaping potential Φ = −β_xy‖x_m,xy‖ − β_z|z_m + d| of the error to the true goal point
@@ -203,6 +270,52 @@ mod tests {
             ),
             0.0
         );
+    }
+
+    #[test]
+    fn outcome_precedence_and_a_non_finite_reward() {
+        let t = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+        let deep = Vector3::new(0.0, 0.0, -0.03);
+        let above = Vector3::new(0.0, 0.0, 0.01);
+        let ev = |unstable, contact, peak_force, steps| StepEvents {
+            unstable,
+            contact,
+            peak_force,
+            steps,
+        };
+        assert_eq!(
+            outcome(&t, &ev(true, true, 0.0, 1), &deep),
+            Some(Outcome::Unstable)
+        );
+        assert_eq!(
+            outcome(&t, &ev(false, true, 0.0, 1), &deep),
+            Some(Outcome::Collision)
+        );
+        assert_eq!(
+            outcome(&t, &ev(false, false, 51.0, 1), &deep),
+            Some(Outcome::Collision)
+        );
+        assert_eq!(
+            outcome(&t, &ev(false, false, 49.0, 1), &deep),
+            Some(Outcome::Success)
+        );
+        let last = t.reward.max_steps;
+        assert_eq!(
+            outcome(&t, &ev(false, false, 0.0, last), &above),
+            Some(Outcome::Timeout)
+        );
+        assert_eq!(outcome(&t, &ev(false, false, 0.0, last - 1), &above), None);
+        let m = StepMotion {
+            tip_before: above,
+            tip: Vector3::new(f64::NAN, 0.0, 0.0),
+            force_error: Vector3::zeros(),
+            episode_peak_before: 0.0,
+            episode_peak_after: 0.0,
+        };
+        assert_eq!(step_reward(&t, &m, None), t.reward.collision_penalty);
+        let still = StepMotion { tip: above, ..m };
+        let bonus = step_reward(&t, &still, Some(Outcome::Success)) - step_reward(&t, &still, None);
+        assert!((bonus - t.reward.success_bonus).abs() < 0.5, "{bonus}");
     }
 
     #[test]
