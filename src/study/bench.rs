@@ -3,21 +3,21 @@
 //! - one SAC gradient step of the shipped configuration (`configs/sac.toml`: batch 256, paper
 //!   networks, critic + actor + entropy + Polyak, behaviour cloning on a quarter of the batch);
 //! - per robot, one environment learning step against the bare `mj_step` calls it contains;
-//! - per robot, end-to-end training steps/s (act + env step + buffer + one gradient step).
+//! - per robot, end-to-end training steps/s through the training loop (act + env step + buffer
+//!   + one gradient step + logging and checks).
 
 use std::time::Instant;
 
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::config::TaskConfig;
 use crate::env::Environment;
 use crate::error::Result;
-use crate::sac::{Backend, Batch, ReplayBuffer, SacAgent, SacConfig};
+use crate::sac::SacConfig;
 use crate::sim::PegInHoleEnv;
 use crate::sim::bench::{EnvBench, bench_env};
-use crate::study::train::transition;
+use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
+use crate::study::train::{TrainOptions, train_with_demonstrator};
 
 /// Everything `pegrl bench` measures.
 #[derive(Debug, Clone, Serialize)]
@@ -29,45 +29,34 @@ pub struct BenchReport {
     pub training_steps_per_s: Vec<(String, f64)>,
 }
 
-/// End-to-end training throughput on `env` over `steps` steps after a 300-step warm fill.
-pub fn training_throughput(env: &mut dyn Environment, cfg: &SacConfig, steps: u64) -> Result<f64> {
-    let (o, a) = (env.observation_size(), env.action_size());
-    let mut agent = SacAgent::<Backend>::new(cfg.clone(), o, a, 0, &Default::default())?;
-    let mut buffer = ReplayBuffer::new(100_000, o, a)?;
-    // Demonstration rows come from the warm-up transitions, as many as the recipe's fraction.
-    let mut demos = ReplayBuffer::new(10_000, o, a)?;
-    let demo_rows = (cfg.demo_fraction * cfg.batch_size as f32).round() as usize;
-    let mut rng = StdRng::seed_from_u64(0);
-    let mut batch = Batch::default();
-    let mut obs = env.reset(&mut rng)?;
-    let warm = cfg.batch_size as u64 + 44;
-    let mut start = Instant::now();
-    for step in 0..warm + steps {
-        if step == warm {
-            start = Instant::now();
-        }
-        let action: Vec<f32> = if step < warm {
-            (0..a).map(|_| rng.gen_range(-1.0..1.0)).collect()
-        } else {
-            agent.act(&obs, false)
-        };
-        let s = env.step(&action);
-        let t = transition(&obs, &action, &s);
-        if step < warm {
-            demos.push(t);
-        }
-        buffer.push(t);
-        if step >= warm {
-            buffer.sample_mixed_into(&demos, demo_rows, cfg.batch_size, &mut rng, &mut batch);
-            agent.update(&batch);
-        }
-        obs = if s.done() {
-            env.reset(&mut rng)?
-        } else {
-            s.observation
-        };
-    }
-    Ok(steps as f64 / start.elapsed().as_secs_f64())
+/// End-to-end training steps/s through the training loop itself (`train_with_demonstrator`
+/// with the shipped SAC configuration and moment-guided demonstrations): two runs from the
+/// same seed, `warm` and `warm + steps` env steps long, timed whole, so that what both share
+/// (set-up, demonstrations, the final evaluation) cancels in the difference.
+pub fn training_throughput(
+    env: &mut dyn Environment,
+    task: &TaskConfig,
+    cfg: &SacConfig,
+    steps: u64,
+) -> Result<f64> {
+    // Past the demonstrations (at most DEMOS whole episodes) and the random warm-up, so
+    // every step of the difference learns.
+    const DEMOS: usize = 5;
+    let warm = cfg.learning_starts + (DEMOS * task.reward.max_steps) as u64;
+    let mut timed_run = |total: u64| -> Result<f64> {
+        let mut opts = TrainOptions::new(total, 0);
+        opts.progress = false;
+        opts.eval_every = 0;
+        opts.eval_episodes = 1;
+        opts.demo_episodes = DEMOS;
+        let mut script = ScriptedPolicy::new(task, ScriptParams::moment());
+        let start = Instant::now();
+        train_with_demonstrator(env, cfg, &opts, Some(&mut script))?;
+        Ok(start.elapsed().as_secs_f64())
+    };
+    let short = timed_run(warm)?;
+    let long = timed_run(warm + steps)?;
+    Ok(steps as f64 / (long - short).max(1e-9))
 }
 
 pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> Result<BenchReport> {
@@ -84,7 +73,7 @@ pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> R
         eprintln!("timing {train_steps} training steps on {robot} …");
         train_reports.push((
             robot.to_string(),
-            training_throughput(&mut env, &sac, train_steps)?,
+            training_throughput(&mut env, &task, &sac, train_steps)?,
         ));
     }
     let report = BenchReport {
