@@ -538,6 +538,39 @@ fn progress_bar(opts: &TrainOptions, start_step: u64) -> ProgressBar {
     bar
 }
 
+/// The replay buffer, the demonstrations and the checkpoint-set state: restored from the run
+/// files when resuming, else empty.
+fn open_buffers(
+    files: Option<&RunFiles>,
+    meta: Option<&CheckpointMeta>,
+    sizes: (usize, usize),
+    capacity: usize,
+    opts: &TrainOptions,
+) -> Result<(ReplayBuffer, ReplayBuffer, SetState)> {
+    let restored = match (files, meta) {
+        (Some(f), Some(meta)) => Some(f.restore(meta, sizes)?),
+        _ => None,
+    };
+    let (buffer, demos, set_state) = match restored {
+        Some(r) => (r.buffer.resized(capacity)?, r.demos, r.state),
+        None => (
+            ReplayBuffer::new(capacity, sizes.0, sizes.1)?,
+            None,
+            SetState::default(),
+        ),
+    };
+    // Demonstrations live apart so that they are never overwritten and can be cloned.
+    let demos = match demos {
+        Some(d) => d,
+        None => ReplayBuffer::new(
+            (opts.demo_episodes * DEMO_EPISODE_CAPACITY).max(1),
+            sizes.0,
+            sizes.1,
+        )?,
+    };
+    Ok((buffer, demos, set_state))
+}
+
 impl<'a> Run<'a> {
     fn open(
         env: &dyn Environment,
@@ -561,27 +594,8 @@ impl<'a> Run<'a> {
             .buffer_size
             .min(opts.steps.max(1) as usize)
             .max(cfg.batch_size);
-        let restored = match (&files, &meta) {
-            (Some(f), Some(meta)) => Some(f.restore(meta, sizes)?),
-            _ => None,
-        };
-        let (buffer, demos, set_state) = match restored {
-            Some(r) => (r.buffer.resized(capacity)?, r.demos, r.state),
-            None => (
-                ReplayBuffer::new(capacity, sizes.0, sizes.1)?,
-                None,
-                SetState::default(),
-            ),
-        };
-        // Demonstrations live apart so that they are never overwritten and can be cloned.
-        let demos = match demos {
-            Some(d) => d,
-            None => ReplayBuffer::new(
-                (opts.demo_episodes * DEMO_EPISODE_CAPACITY).max(1),
-                sizes.0,
-                sizes.1,
-            )?,
-        };
+        let (buffer, demos, set_state) =
+            open_buffers(files.as_ref(), meta.as_ref(), sizes, capacity, opts)?;
         let log = match &files {
             Some(f) => Some(CsvLog::open(&f.log, opts.resume)?),
             None => opts
