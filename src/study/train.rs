@@ -97,7 +97,7 @@ pub struct TrainOptions {
 }
 
 /// The transition of one environment step from `obs` with `action` (SB3 `_store_transition`).
-pub fn transition<'a>(obs: &'a [f32], action: &'a [f32], s: &'a Step) -> Transition<'a> {
+fn transition<'a>(obs: &'a [f32], action: &'a [f32], s: &'a Step) -> Transition<'a> {
     Transition {
         obs,
         action,
