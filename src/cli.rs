@@ -3,7 +3,7 @@
 //! `train`, `eval`, `study`, `robustness`, `bench`, `trace`, `render` and `pendulum`; every error reaches
 //! `main` as one line.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 
@@ -23,6 +23,7 @@ use pegrl::study::eval::evaluate;
 use pegrl::study::recipe::{self, Recipe};
 use pegrl::study::trace_plot::{TracePlotInfo, plot_trace};
 use pegrl::study::{bench, media, robustness, scenarios, trace};
+use pegrl::study::{collect, seeds};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -255,6 +256,22 @@ pub struct StudyArgs {
     /// With --train: SAC hyperparameters (TOML) of the runs [default: the recipes'].
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// With --train: several seeds (e.g. 0,1,2), every (recipe, seed) its own `pegrl train`
+    /// process in --checkpoints [default: runs/seeds]/seed<S>/, resumed when rerun; then
+    /// the report of --collect over them.
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Vec<u64>,
+    /// With --seeds: the recipes to run [default: configs/recipes/{ur5e,panda,panda_from_ur5e}.toml];
+    /// a fine-tuning recipe starts from the run whose recipe file stem is its init's.
+    #[arg(long, value_delimiter = ',')]
+    pub recipes: Vec<PathBuf>,
+    /// With --seeds: runs at once (each takes one core).
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// The report over a folder of finished seed runs (seed<S>/<name>.{mpk,best.mpk,csv}):
+    /// per-run rows, the spread over seeds, the evaluation curves; seeds.{md,json,png} in --out.
+    #[arg(long, value_name = "DIR")]
+    pub collect: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -625,6 +642,21 @@ fn run_render(args: &RenderArgs) -> Result<()> {
 
 /// `pegrl study`: the training flags need `--train`; `--task` sets the evaluation's task too.
 fn run_study(a: StudyArgs) -> Result<()> {
+    if a.collect.is_some() && a.train {
+        bail!("--collect reports on finished runs; it does not go with --train");
+    }
+    if !a.seeds.is_empty() && !a.train {
+        bail!("--seeds sets the study's training runs; it needs --train");
+    }
+    if a.seeds.is_empty() && (a.jobs != 2 || !a.recipes.is_empty()) {
+        bail!("--jobs and --recipes set the runs of --seeds; they need --seeds");
+    }
+    if let Some(dir) = &a.collect {
+        return collect_seeds(dir, &a);
+    }
+    if !a.seeds.is_empty() {
+        return train_seeds(&a);
+    }
     let train_only = [
         ("--seed", a.seed.is_some()),
         ("--config", a.config.is_some()),
@@ -659,6 +691,58 @@ fn run_study(a: StudyArgs) -> Result<()> {
         episodes: a.episodes,
         task: a.task,
     })?;
+    Ok(())
+}
+
+/// `pegrl study --train --seeds …`: every (recipe, seed) as its own process, then the report.
+fn train_seeds(a: &StudyArgs) -> Result<()> {
+    if a.seed.is_some() {
+        bail!("--seed and --seeds: give the seeds with --seeds only");
+    }
+    if a.jobs == 0 {
+        bail!("--jobs 0: at least one run must train at a time");
+    }
+    let dir = a
+        .checkpoints
+        .clone()
+        .unwrap_or_else(|| project_root().join("runs/seeds"));
+    let steps = [a.ur5e_steps, a.panda_steps, a.finetune_steps];
+    let shipped = Recipe::shipped_paths();
+    let names: Vec<String> = shipped.iter().map(|p| Recipe::name(p)).collect();
+    let recipes = if a.recipes.is_empty() {
+        shipped.to_vec()
+    } else {
+        a.recipes.clone()
+    };
+    let args_for = |name: &str| {
+        let mut args = Vec::new();
+        if let Some(n) = names.iter().position(|x| x == name).and_then(|i| steps[i]) {
+            args.extend(["--steps".to_string(), n.to_string()]);
+        }
+        for (flag, path) in [("--task", &a.task), ("--config", &a.config)] {
+            if let Some(path) = path {
+                args.extend([flag.to_string(), path.display().to_string()]);
+            }
+        }
+        args
+    };
+    let runs = seeds::plan(&recipes, &a.seeds, &args_for)?;
+    let stop = stop_on_signals()?;
+    let exe = std::env::current_exe()?;
+    seeds::run_all(&runs, &dir, a.jobs, &exe, Some(&stop))?;
+    collect_seeds(&dir, a)
+}
+
+/// `pegrl study --collect DIR` (and the end of `--seeds`).
+fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
+    let task = task_config(&a.task)?;
+    let runs = collect::collect(dir, &a.out, &task, a.episodes)?;
+    println!(
+        "{} runs of {}: report in {}",
+        runs.len(),
+        dir.display(),
+        a.out.join("seeds.md").display()
+    );
     Ok(())
 }
 

@@ -387,7 +387,7 @@ pub struct RewardConfig {
     /// step the peak rises. Gentle contact: the limit is what a careful search needs.
     pub force_soft_limit: f64,
     /// Cost per newton of the episode's peak force above `force_soft_limit` (1/N); 0 = off.
-    /// Keep α·(force_limit − force_soft_limit) below |collision_penalty|.
+    /// α·(force_limit − force_soft_limit) must stay below success_bonus − collision_penalty.
     pub alpha_force_excess: f64,
 }
 
@@ -619,17 +619,20 @@ impl TaskConfig {
                 )
             },
         )?;
+        // Charged on the rise of the episode's peak, the force cost is bounded; a success,
+        // however hard it pressed, must still return more than a collision.
         let r = &self.reward;
         let worst_force_cost = r.alpha_force_excess * (r.force_limit - r.force_soft_limit).max(0.0);
+        let margin = r.success_bonus - r.collision_penalty;
         check(
-            r.alpha_force_excess == 0.0 || worst_force_cost < -r.collision_penalty,
+            r.alpha_force_excess == 0.0 || worst_force_cost < margin,
             path,
             || {
                 format!(
                     "reward.alpha_force_excess = {} lets an episode's force cost reach {worst_force_cost} \
-                     (α·(force_limit − force_soft_limit)), not below |collision_penalty| = {}: \
-                     crashing would pay",
-                    r.alpha_force_excess, -r.collision_penalty
+                     (α·(force_limit − force_soft_limit)), not below success_bonus − collision_penalty \
+                     = {margin}: a hard success would return less than a collision",
+                    r.alpha_force_excess
                 )
             },
         )?;

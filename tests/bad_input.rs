@@ -452,8 +452,8 @@ fn handwritten(dir: &Path) -> Vec<Case> {
     );
     task_case(
         "reward.alpha_force_excess",
-        f(0.2),
-        "reward.alpha_force_excess = 0.2 lets an episode's force cost reach 8.4",
+        f(3.0),
+        "reward.alpha_force_excess = 3 lets an episode's force cost reach 126",
         &mut cases,
     );
     task = with_leaf(&task, "physics.control_hz", Some(f(1e9)));

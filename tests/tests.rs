@@ -13,6 +13,7 @@ mod sim_env;
 mod sim_models;
 mod sim_randomize;
 mod study;
+mod study_seeds;
 
 /// The binary's allocator, so the tests that train time and behave as `pegrl` does.
 #[global_allocator]

@@ -3,6 +3,7 @@
 //! the benchmarks (arms and Pendulum), traces, media and plots.
 
 pub mod bench;
+pub mod collect;
 pub mod driver;
 pub mod dynamics;
 pub mod eval;
@@ -15,6 +16,7 @@ pub mod report;
 pub mod robustness;
 pub mod run_files;
 pub mod scenarios;
+pub mod seeds;
 pub mod stats;
 pub mod trace;
 pub mod trace_plot;

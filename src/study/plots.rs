@@ -242,6 +242,15 @@ impl TrainingCurve {
     }
 }
 
+/// "35k", or "3.5k" on an axis that ends below 20k.
+fn kilo_steps(x: f64, max_x: f64) -> String {
+    if max_x < 20_000.0 {
+        format!("{:.1}k", x / 1000.0)
+    } else {
+        format!("{:.0}k", x / 1000.0)
+    }
+}
+
 /// Moving average over a window of `w` points.
 fn smooth(points: &[(f64, f64)], w: usize) -> Vec<(f64, f64)> {
     let w = w.max(1);
@@ -304,13 +313,7 @@ pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
         chart
             .configure_mesh()
             .x_desc("environment steps")
-            .x_label_formatter(&|x| {
-                if max_x < 20_000.0 {
-                    format!("{:.1}k", x / 1000.0)
-                } else {
-                    format!("{:.0}k", x / 1000.0)
-                }
-            })
+            .x_label_formatter(&|x| kilo_steps(*x, max_x))
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(|e| plot_error(path, e))?;
@@ -336,6 +339,72 @@ pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
         }
         legend_lower_right(path, &mut chart)?;
     }
+    root.present().map_err(|e| plot_error(path, e))?;
+    Ok(())
+}
+
+/// One recipe's periodic evaluations across seeds.
+#[derive(Debug, Clone, Default)]
+pub struct SeedBand {
+    pub label: String,
+    /// (env step, mean, min, max) of the success %.
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Evaluation success over environment steps across seeds: per recipe the mean as a line and
+/// the min–max band.
+pub fn seed_bands(path: &Path, bands: &[SeedBand]) -> Result<()> {
+    fonts();
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_error(path, e))?;
+    let max_x = bands
+        .iter()
+        .flat_map(|b| b.points.iter().map(|p| p.0))
+        .fold(1000.0f64, f64::max);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "evaluation success across seeds (mean, min–max band)",
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..max_x, 0.0..105.0)
+        .map_err(|e| plot_error(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("environment steps")
+        .y_desc("success (%)")
+        .x_label_formatter(&|x| kilo_steps(*x, max_x))
+        .y_label_formatter(&|y| format!("{y:.0}"))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| plot_error(path, e))?;
+    for (i, SeedBand { label, points }) in bands.iter().enumerate() {
+        let colour = CURVE_COLOURS[i % CURVE_COLOURS.len()];
+        let outline: Vec<(f64, f64)> = points
+            .iter()
+            .map(|p| (p.0, p.3))
+            .chain(points.iter().rev().map(|p| (p.0, p.2)))
+            .collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                outline,
+                colour.mix(0.2).filled(),
+            )))
+            .map_err(|e| plot_error(path, e))?;
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.0, p.1)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| plot_error(path, e))?
+            .label(label.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+            });
+    }
+    legend_lower_right(path, &mut chart)?;
     root.present().map_err(|e| plot_error(path, e))?;
     Ok(())
 }

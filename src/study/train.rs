@@ -976,17 +976,25 @@ impl<'a> Run<'a> {
             &mut Deterministic(&mut self.agent),
             self.opts.eval_episodes,
         )?;
-        log_eval(
-            self.log.as_mut(),
-            "eval",
-            end_step,
-            self.episodes,
-            &final_eval,
-            sps,
-        )?;
-        self.validate_and_keep_best(env, end_step, sps)?;
-        // Written even if the last step wrote one: the final rows are logged after it.
-        self.write_set(end_step)?;
+        // A resumed run that had finished: its final rows and set are on disk already.
+        let finished_before = self.run_steps == 0
+            && self
+                .files
+                .as_ref()
+                .is_some_and(|f| log_ends_at(&f.log, end_step));
+        if !finished_before {
+            log_eval(
+                self.log.as_mut(),
+                "eval",
+                end_step,
+                self.episodes,
+                &final_eval,
+                sps,
+            )?;
+            self.validate_and_keep_best(env, end_step, sps)?;
+            // Written even if the last step wrote one: the final rows are logged after it.
+            self.write_set(end_step)?;
+        }
         Ok(TrainSummary {
             steps: end_step,
             run_steps: self.run_steps,
@@ -998,6 +1006,17 @@ impl<'a> Run<'a> {
             last_update: self.last,
         })
     }
+}
+
+/// Whether the log's last row is an evaluation or validation at `step`.
+fn log_ends_at(log: &Path, step: u64) -> bool {
+    let Ok(text) = std::fs::read_to_string(log) else {
+        return false;
+    };
+    let last = text.lines().rev().find(|l| !l.is_empty()).unwrap_or("");
+    ["eval", "valid"]
+        .iter()
+        .any(|kind| last.starts_with(&format!("{kind},{step},")))
 }
 
 impl Drop for Run<'_> {

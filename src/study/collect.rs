@@ -1,0 +1,340 @@
+//! The report over a folder of finished seed runs (`pegrl study --collect DIR`, layout of
+//! [`crate::study::seeds`]): every run's selected agent (`NAME.best.mpk`) and final agent
+//! (`NAME.mpk`) on the fixed starts of its arm, the selected one also on the other arm; per
+//! recipe the spread over seeds. Markdown, JSON and a chart of the evaluation curves (mean
+//! over seeds and the min–max band).
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::config::TaskConfig;
+use crate::error::{Error, Result};
+use crate::sac::checkpoint::read_meta;
+use crate::study::eval::EvalReport;
+use crate::study::plots::{self, SeedBand, TrainingCurve, read_training_csv};
+use crate::study::scenarios::evaluate_model;
+use crate::study::stats::wilson_interval;
+use crate::study::train::best_path;
+
+/// One agent's figures on the fixed starts.
+#[derive(Debug, Clone, Serialize)]
+pub struct AgentFigures {
+    pub success_pct: f64,
+    /// 95 % Wilson interval of the success rate, %.
+    pub success_ci_pct: (f64, f64),
+    pub mean_steps: f64,
+    pub mean_peak_force: f64,
+    pub max_peak_force: f64,
+}
+
+impl AgentFigures {
+    fn of(r: &EvalReport) -> Self {
+        let (lo, hi) = wilson_interval(r.successes, r.episodes);
+        Self {
+            success_pct: r.success_rate_pct,
+            success_ci_pct: (100.0 * lo, 100.0 * hi),
+            mean_steps: r.mean_steps,
+            mean_peak_force: r.mean_peak_force,
+            max_peak_force: r.max_peak_force,
+        }
+    }
+}
+
+/// One (recipe, seed) run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    pub name: String,
+    pub seed: u64,
+    pub robot: String,
+    pub env_steps: u64,
+    /// The agent kept by validation.
+    pub selected: AgentFigures,
+    /// The agent at the end of the run.
+    pub last: AgentFigures,
+    /// The selected agent on the other arm, zero-shot.
+    pub other_arm: AgentFigures,
+    /// First periodic evaluation at ≥ 95 % success (env step).
+    pub first_95: Option<f64>,
+    /// Lowest periodic evaluation after `first_95`, %.
+    pub min_after_95: Option<f64>,
+    #[serde(skip)]
+    pub curve: TrainingCurve,
+}
+
+fn other_arm(robot: &str) -> &'static str {
+    if robot == "panda" { "ur5e" } else { "panda" }
+}
+
+/// Every run under `dir/seed*/` with a log and both checkpoints, by recipe then seed.
+pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    };
+    let mut runs = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
+        let folder = entry.map_err(io(dir))?.path();
+        let seed = folder
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix("seed"))
+            .and_then(|s| s.parse::<u64>().ok());
+        let Some(seed) = seed.filter(|_| folder.is_dir()) else {
+            continue;
+        };
+        for file in std::fs::read_dir(&folder).map_err(io(&folder))? {
+            let csv = file.map_err(io(&folder))?.path();
+            let out = csv.with_extension("mpk");
+            if csv.extension().is_some_and(|e| e == "csv") && out.exists() {
+                let name = csv.file_stem().unwrap_or_default().to_string_lossy().into();
+                runs.push((name, seed, out));
+            }
+        }
+    }
+    if runs.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: no runs (expected seed<S>/<name>.csv with <name>.mpk beside it)",
+            dir.display()
+        )));
+    }
+    runs.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+    Ok(runs)
+}
+
+/// Evaluate one run on `episodes` fixed starts of `task`.
+pub fn evaluate_run(
+    name: &str,
+    seed: u64,
+    out: &Path,
+    task: &TaskConfig,
+    episodes: usize,
+) -> Result<RunResult> {
+    let meta = read_meta(out)?;
+    let robot = meta.env_name.clone();
+    let best = best_path(out);
+    let selected = evaluate_model(&robot, &best, episodes, task)?;
+    let last = evaluate_model(&robot, out, episodes, task)?;
+    let other = evaluate_model(other_arm(&robot), &best, episodes, task)?;
+    let curve = read_training_csv(&out.with_extension("csv"), name)?;
+    let first_95 = curve.first_reaching(95.0);
+    let min_after_95 = first_95.and_then(|from| {
+        curve
+            .eval_success
+            .iter()
+            .filter(|p| p.0 > from)
+            .map(|p| p.1)
+            .reduce(f64::min)
+    });
+    Ok(RunResult {
+        name: name.to_string(),
+        seed,
+        robot,
+        env_steps: meta.env_steps,
+        selected: AgentFigures::of(&selected),
+        last: AgentFigures::of(&last),
+        other_arm: AgentFigures::of(&other),
+        first_95,
+        min_after_95,
+        curve,
+    })
+}
+
+/// Mean, population standard deviation, minimum and maximum.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Spread {
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    pub fn of(values: &[f64]) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        Some(Self {
+            mean,
+            std: var.sqrt(),
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        })
+    }
+}
+
+/// One recipe over its seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecipeSpread {
+    pub name: String,
+    pub seeds: usize,
+    pub selected_success: Option<Spread>,
+    pub last_success: Option<Spread>,
+    pub selected_steps: Option<Spread>,
+    pub selected_peak_force: Option<Spread>,
+    pub other_arm_success: Option<Spread>,
+    /// Over the seeds that reached 95 %.
+    pub first_95: Option<Spread>,
+    pub seeds_reaching_95: usize,
+    /// Lowest evaluation after first reaching 95 %, over those seeds.
+    pub min_after_95: Option<f64>,
+}
+
+/// Per recipe, in the order the runs come.
+pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
+    let mut names: Vec<&str> = Vec::new();
+    for r in runs {
+        if !names.contains(&r.name.as_str()) {
+            names.push(&r.name);
+        }
+    }
+    names
+        .into_iter()
+        .map(|name| {
+            let mine: Vec<&RunResult> = runs.iter().filter(|r| r.name == name).collect();
+            let of = |f: &dyn Fn(&RunResult) -> f64| {
+                Spread::of(&mine.iter().map(|r| f(r)).collect::<Vec<_>>())
+            };
+            let first: Vec<f64> = mine.iter().filter_map(|r| r.first_95).collect();
+            RecipeSpread {
+                name: name.to_string(),
+                seeds: mine.len(),
+                selected_success: of(&|r| r.selected.success_pct),
+                last_success: of(&|r| r.last.success_pct),
+                selected_steps: of(&|r| r.selected.mean_steps),
+                selected_peak_force: of(&|r| r.selected.mean_peak_force),
+                other_arm_success: of(&|r| r.other_arm.success_pct),
+                first_95: Spread::of(&first),
+                seeds_reaching_95: first.len(),
+                min_after_95: mine.iter().filter_map(|r| r.min_after_95).reduce(f64::min),
+            }
+        })
+        .collect()
+}
+
+/// The whole report: per-run rows, then the spread per recipe.
+pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -> String {
+    let mut s = format!(
+        "# Seeds\n\nEvery run's agent kept by validation (selected) and its last agent, each on \
+         {episodes} fixed starts of its arm; the selected one also on the other arm (zero-shot). \
+         Success with its 95 % Wilson interval.\n\n\
+         | run | seed | steps | selected: success | steps | peak force (N) | last: success | other arm | first 95 % | min eval after |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n"
+    );
+    let opt = |v: Option<f64>, unit: &str| v.map_or("–".into(), |v| format!("{v:.0}{unit}"));
+    for r in runs {
+        let (lo, hi) = r.selected.success_ci_pct;
+        s += &format!(
+            "| {} | {} | {} | {:.0} % [{lo:.0}, {hi:.0}] | {:.1} | {:.1} (max {:.0}) | {:.0} % | {:.0} % | {} | {} |\n",
+            r.name,
+            r.seed,
+            r.env_steps,
+            r.selected.success_pct,
+            r.selected.mean_steps,
+            r.selected.mean_peak_force,
+            r.selected.max_peak_force,
+            r.last.success_pct,
+            r.other_arm.success_pct,
+            opt(r.first_95, ""),
+            opt(r.min_after_95, " %"),
+        );
+    }
+    s += "\nAcross seeds: mean ± std (min).\n\n\
+          | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % |\n\
+          |---|---|---|---|---|---|---|---|---|\n";
+    let sp = |v: &Option<Spread>, digits: usize| {
+        v.map_or("–".into(), |v| {
+            format!("{:.d$} ± {:.d$} ({:.d$})", v.mean, v.std, v.min, d = digits)
+        })
+    };
+    for r in spreads {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} ({}/{}) | {} |\n",
+            r.name,
+            r.seeds,
+            sp(&r.selected_success, 1),
+            sp(&r.last_success, 1),
+            sp(&r.selected_steps, 1),
+            sp(&r.selected_peak_force, 1),
+            sp(&r.other_arm_success, 1),
+            sp(&r.first_95, 0),
+            r.seeds_reaching_95,
+            r.seeds,
+            opt(r.min_after_95, " %"),
+        );
+    }
+    s
+}
+
+/// Evaluate every run under `dir` and write `seeds.{md,json,png}` into `out`.
+pub fn collect(
+    dir: &Path,
+    out: &Path,
+    task: &TaskConfig,
+    episodes: usize,
+) -> Result<Vec<RunResult>> {
+    let mut runs = Vec::new();
+    for (name, seed, path) in find_runs(dir)? {
+        eprintln!("{name} seed {seed}: evaluating {}", path.display());
+        runs.push(evaluate_run(&name, seed, &path, task, episodes)?);
+    }
+    let spreads = spreads(&runs);
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    };
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let md = out.join("seeds.md");
+    std::fs::write(&md, markdown(&runs, &spreads, episodes)).map_err(io(&md))?;
+    let json = out.join("seeds.json");
+    let body = serde_json::json!({ "episodes": episodes, "runs": runs, "recipes": spreads });
+    let text = serde_json::to_string_pretty(&body).map_err(|e| Error::Invalid(e.to_string()))?;
+    std::fs::write(&json, text).map_err(io(&json))?;
+    plots::seed_bands(&out.join("seeds.png"), &bands(&runs))?;
+    Ok(runs)
+}
+
+/// Per recipe: (step, mean, min, max) of the periodic evaluations across seeds. Evaluations
+/// fall at the first episode end after each interval, so the k-th of every seed are taken
+/// together, at their mean step.
+pub fn bands(runs: &[RunResult]) -> Vec<SeedBand> {
+    spreads(runs)
+        .into_iter()
+        .map(|r| {
+            let curves: Vec<&[(f64, f64)]> = runs
+                .iter()
+                .filter(|x| x.name == r.name)
+                .map(|x| x.curve.eval_success.as_slice())
+                .collect();
+            let count = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+            let points = (0..count)
+                .filter_map(|k| {
+                    let step = curves.iter().map(|c| c[k].0).sum::<f64>() / curves.len() as f64;
+                    let s = Spread::of(&curves.iter().map(|c| c[k].1).collect::<Vec<_>>())?;
+                    Some((step, s.mean, s.min, s.max))
+                })
+                .collect();
+            SeedBand {
+                label: r.name,
+                points,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_is_mean_population_std_and_range() {
+        let s = Spread::of(&[90.0, 100.0, 95.0]).unwrap();
+        assert!((s.mean - 95.0).abs() < 1e-12);
+        assert!((s.std - (50.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert_eq!((s.min, s.max), (90.0, 100.0));
+        assert_eq!(Spread::of(&[]), None);
+    }
+}

@@ -1,0 +1,113 @@
+//! `pegrl study --train --seeds` and `--collect` on tiny recipes: two seeds of a UR5e run and
+//! a fine-tuning run from it, two processes at once, the report over the four runs, and a
+//! rerun that resumes rather than retrains.
+
+use std::path::Path;
+
+use crate::cli_support::{pegrl, stderr, tiny_sac, tmp_dir};
+
+fn tiny_recipe(dir: &Path, name: &str, robot: &str, init: Option<&str>, sac: &Path) {
+    let init = init.map_or(String::new(), |i| format!("init = \"{i}\"\n"));
+    let text = format!(
+        "robot = \"{robot}\"\n{init}steps = 400\nseed = 0\neval_every = 200\neval_episodes = 2\n\
+         checkpoint_every = 200\ndemonstrator = \"spiral\"\ndemo_episodes = 1\ndemo_noise = 0.1\n\
+         critic_only_until = 0\ntask = \"configs/task.toml\"\nsac = \"{}\"\n",
+        sac.display()
+    );
+    std::fs::write(dir.join(format!("{name}.toml")), text).unwrap();
+}
+
+#[test]
+fn seeds_train_as_processes_and_collect_reports_every_run() {
+    let dir = tmp_dir("seeds");
+    let sac = tiny_sac(&dir);
+    tiny_recipe(&dir, "arm", "ur5e", None, &sac);
+    tiny_recipe(&dir, "tuned", "panda", Some("checkpoints/arm.mpk"), &sac);
+    let runs = dir.join("runs");
+    let out = dir.join("results");
+    let recipes = format!(
+        "{},{}",
+        dir.join("arm.toml").display(),
+        dir.join("tuned.toml").display()
+    );
+    let study = || {
+        pegrl()
+            .args([
+                "study",
+                "--train",
+                "--seeds",
+                "3,4",
+                "--jobs",
+                "2",
+                "--episodes",
+                "2",
+            ])
+            .args(["--recipes", &recipes])
+            .arg("--checkpoints")
+            .arg(&runs)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let o = study();
+    assert!(o.status.success(), "{}", stderr(&o));
+    for seed in [3, 4] {
+        let folder = runs.join(format!("seed{seed}"));
+        for file in [
+            "arm.mpk",
+            "arm.best.mpk",
+            "arm.csv",
+            "tuned.mpk",
+            "tuned.best.mpk",
+        ] {
+            assert!(folder.join(file).exists(), "{}/{file}", folder.display());
+        }
+        // The fine-tuning started from its own seed's selected UR5e agent.
+        let log = std::fs::read_to_string(folder.join("tuned.log")).unwrap_or_default();
+        let err = stderr(&o);
+        let started = format!("--init {}", folder.join("arm.best.mpk").display());
+        assert!(err.contains(&started), "{err}\n{log}");
+    }
+    let md = std::fs::read_to_string(out.join("seeds.md")).unwrap();
+    for row in [
+        "| arm | 3 |",
+        "| arm | 4 |",
+        "| tuned | 3 |",
+        "| tuned | 4 |",
+    ] {
+        assert!(md.contains(row), "{row} missing:\n{md}");
+    }
+    assert!(
+        md.contains("| arm | 2 |"),
+        "the spread over two seeds:\n{md}"
+    );
+    assert!(std::fs::metadata(out.join("seeds.png")).unwrap().len() > 1000);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("seeds.json")).unwrap()).unwrap();
+    assert_eq!(json["runs"].as_array().unwrap().len(), 4);
+
+    // A rerun resumes every finished run to no steps: the logs keep their length.
+    let log = runs.join("seed3/arm.csv");
+    let before = std::fs::read_to_string(&log).unwrap().lines().count();
+    let again = study();
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert!(stderr(&again).contains("--resume"), "{}", stderr(&again));
+    assert_eq!(
+        std::fs::read_to_string(&log).unwrap().lines().count(),
+        before
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn collect_names_a_folder_without_runs() {
+    let dir = tmp_dir("collect-empty");
+    let o = pegrl()
+        .args(["study", "--collect"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no runs"), "{}", stderr(&o));
+}
