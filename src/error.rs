@@ -3,7 +3,7 @@
 //! I/O variants leave the OS error to `source()`, so `{:#}` (anyhow's chain, as `main` prints)
 //! shows it once.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Errors raised by pegrl's library code. The binary prints them on one line and exits 2
 /// (3 for [`Error::Diverged`], 128 + the signal for [`Error::Interrupted`]).
@@ -62,6 +62,12 @@ pub enum Error {
 }
 
 impl Error {
+    /// For `map_err`: an I/O failure on `path`.
+    pub fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> Error + use<> {
+        let path = path.to_path_buf();
+        move |source| Error::Io { path, source }
+    }
+
     /// The process exit code for this error: 2 (bad input or a failure), 3 (diverged), or
     /// 128 + the signal number when stopped by a signal (the shell's convention).
     pub fn exit_code(&self) -> u8 {

@@ -68,13 +68,9 @@ fn other_arm(robot: &str) -> &'static str {
 
 /// Every run under `dir/seed*/` with a log and both checkpoints, by recipe then seed.
 pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| Error::Io { path, source }
-    };
     let mut runs = Vec::new();
-    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
-        let folder = entry.map_err(io(dir))?.path();
+    for entry in std::fs::read_dir(dir).map_err(Error::io_at(dir))? {
+        let folder = entry.map_err(Error::io_at(dir))?.path();
         let seed = folder
             .file_name()
             .and_then(|n| n.to_str())
@@ -83,8 +79,8 @@ pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
         let Some(seed) = seed.filter(|_| folder.is_dir()) else {
             continue;
         };
-        for file in std::fs::read_dir(&folder).map_err(io(&folder))? {
-            let csv = file.map_err(io(&folder))?.path();
+        for file in std::fs::read_dir(&folder).map_err(Error::io_at(&folder))? {
+            let csv = file.map_err(Error::io_at(&folder))?.path();
             let out = csv.with_extension("mpk");
             if csv.extension().is_some_and(|e| e == "csv") && out.exists() {
                 let name = csv.file_stem().unwrap_or_default().to_string_lossy().into();
@@ -282,17 +278,13 @@ pub fn collect(
         runs.push(evaluate_run(&name, seed, &path, task, episodes)?);
     }
     let spreads = spreads(&runs);
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| Error::Io { path, source }
-    };
-    std::fs::create_dir_all(out).map_err(io(out))?;
+    std::fs::create_dir_all(out).map_err(Error::io_at(out))?;
     let md = out.join("seeds.md");
-    std::fs::write(&md, markdown(&runs, &spreads, episodes)).map_err(io(&md))?;
+    std::fs::write(&md, markdown(&runs, &spreads, episodes)).map_err(Error::io_at(&md))?;
     let json = out.join("seeds.json");
     let body = serde_json::json!({ "episodes": episodes, "runs": runs, "recipes": spreads });
     let text = serde_json::to_string_pretty(&body).map_err(|e| Error::Invalid(e.to_string()))?;
-    std::fs::write(&json, text).map_err(io(&json))?;
+    std::fs::write(&json, text).map_err(Error::io_at(&json))?;
     plots::seed_bands(&out.join("seeds.png"), &bands(&runs))?;
     Ok(runs)
 }

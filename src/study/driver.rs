@@ -129,12 +129,8 @@ pub fn train_study(dir: &Path, changes: &StudyTraining) -> Result<()> {
 }
 
 fn train_and_ship(recipe: &Recipe, name: &str, dir: &Path) -> Result<()> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| Error::Io { path, source }
-    };
     let runs = dir.join("train");
-    std::fs::create_dir_all(&runs).map_err(io(&runs))?;
+    std::fs::create_dir_all(&runs).map_err(Error::io_at(&runs))?;
     let out = runs.join(format!("{name}.mpk"));
     eprintln!(
         "training {} for {} steps → {}",
@@ -155,8 +151,8 @@ fn train_and_ship(recipe: &Recipe, name: &str, dir: &Path) -> Result<()> {
         (out.with_extension("csv"), shipped.with_extension("csv")),
     ] {
         let tmp = to.with_extension("tmp");
-        std::fs::copy(&from, &tmp).map_err(io(&from))?;
-        std::fs::rename(&tmp, &to).map_err(io(&to))?;
+        std::fs::copy(&from, &tmp).map_err(Error::io_at(&from))?;
+        std::fs::rename(&tmp, &to).map_err(Error::io_at(&to))?;
     }
     Ok(())
 }

@@ -217,18 +217,14 @@ fn start_ready(
 fn spawn(run: &SeedRun, dir: &Path, exe: &Path) -> Result<Child> {
     let out = run.out(dir);
     let folder = seed_dir(dir, run.seed);
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| Error::Io { path, source }
-    };
-    std::fs::create_dir_all(&folder).map_err(io(&folder))?;
+    std::fs::create_dir_all(&folder).map_err(Error::io_at(&folder))?;
     let log_path = out.with_extension("log");
     let log = OpenOptions::new()
         .create(true)
         .append(true)
         .open(&log_path)
-        .map_err(io(&log_path))?;
-    let err = log.try_clone().map_err(io(&log_path))?;
+        .map_err(Error::io_at(&log_path))?;
+    let err = log.try_clone().map_err(Error::io_at(&log_path))?;
     let args = run.train_args(dir);
     eprintln!(
         "{}: started (output in {}): pegrl {}",
@@ -242,7 +238,7 @@ fn spawn(run: &SeedRun, dir: &Path, exe: &Path) -> Result<Child> {
         .stdout(log)
         .stderr(err)
         .spawn()
-        .map_err(io(exe))
+        .map_err(Error::io_at(exe))
 }
 
 /// SIGTERM to every running child: each finishes its step and saves a complete set.
