@@ -812,6 +812,9 @@ pub fn load_eval_starts(path: &Path) -> Result<Vec<EpisodeStart>> {
     Ok(file.start)
 }
 
+/// Radius (m) of the disk the fixed starts' hole-position errors were drawn in.
+pub const EVAL_STARTS_ERROR_RADIUS: f64 = 0.0015;
+
 pub fn default_eval_starts_path() -> PathBuf {
     project_root().join("configs/eval_starts.toml")
 }

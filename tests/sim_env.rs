@@ -362,3 +362,29 @@ fn arms_differ_in_response_through_the_same_controller() {
     assert!(panda.lateral_follow[0] > ur.lateral_follow[0]);
     assert!(panda.contact_stiffness > 1.5 * ur.contact_stiffness);
 }
+
+/// The fixed starts' hole-position errors follow the task's radius: unchanged at the nominal
+/// 1.5 mm, none on a task without error (the paper's exact hole), doubled at 3 mm.
+#[test]
+fn fixed_starts_take_the_tasks_hole_position_error() {
+    use pegrl::sim::task::goal_error_from_observation;
+    let file = load_eval_starts(&default_eval_starts_path()).unwrap();
+    for radius in [0.0015, 0.0, 0.003] {
+        let mut t = task();
+        t.start.goal_error_radius = radius;
+        let mut e = PegInHoleEnv::by_name("ur5e", t.clone()).unwrap();
+        for i in [0, 1, 7] {
+            let obs = e.reset_eval(i).unwrap();
+            let seen = goal_error_from_observation(&t.observation, &obs);
+            let scale = radius / 0.0015;
+            for axis in 0..2 {
+                let want = file[i].goal_error[axis] * scale;
+                assert!(
+                    (seen[axis] - want).abs() < 2e-6,
+                    "radius {radius}, start {i}, axis {axis}: {} vs {want}",
+                    seen[axis]
+                );
+            }
+        }
+    }
+}

@@ -5,6 +5,7 @@ mod bad_input;
 mod cli_support;
 mod crash;
 mod render;
+mod sac_adam;
 mod sac_agent;
 mod sac_checkpoint;
 mod sac_train;

@@ -9,7 +9,7 @@
 
 use burn::module::{AutodiffModule, Module};
 use burn::optim::adaptor::OptimizerAdaptor;
-use burn::optim::{Adam, AdamConfig, GradientsParams, Optimizer};
+use burn::optim::{GradientsParams, Optimizer};
 use burn::tensor::backend::AutodiffBackend;
 use burn::tensor::{ElementConversion, Int, Tensor, TensorData};
 use rand::SeedableRng;
@@ -17,6 +17,7 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use super::adam::FusedAdam;
 use super::buffer::Batch;
 use super::config::SacConfig;
 use super::distribution::sample_squashed;
@@ -96,8 +97,8 @@ pub struct SacAgent<B: AutodiffBackend> {
     pub(crate) actor: Slot<Actor<B>>,
     pub(crate) critic: Slot<TwinCritic<B>>,
     pub(crate) target: Slot<TwinCritic<B::InnerBackend>>,
-    pub(crate) actor_optim: OptimizerAdaptor<Adam, Actor<B>, B>,
-    pub(crate) critic_optim: OptimizerAdaptor<Adam, TwinCritic<B>, B>,
+    pub(crate) actor_optim: OptimizerAdaptor<FusedAdam, Actor<B>, B>,
+    pub(crate) critic_optim: OptimizerAdaptor<FusedAdam, TwinCritic<B>, B>,
     pub(crate) log_alpha: f32,
     pub(crate) alpha_optim: ScalarAdam,
     pub(crate) device: B::Device,
@@ -171,8 +172,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
         })
     }
 
-    pub(crate) fn adam<M: AutodiffModule<B>>(config: &SacConfig) -> OptimizerAdaptor<Adam, M, B> {
-        AdamConfig::new().with_epsilon(config.adam_eps).init()
+    pub(crate) fn adam<M: AutodiffModule<B>>(
+        config: &SacConfig,
+    ) -> OptimizerAdaptor<FusedAdam, M, B> {
+        FusedAdam::new(config.adam_eps).init()
     }
 
     pub fn config(&self) -> &SacConfig {

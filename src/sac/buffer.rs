@@ -130,6 +130,23 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
+    /// The `i`-th stored slot (in storage order; the oldest is at `pos` once the ring is
+    /// full), or `None` past the filled rows. For diagnostics of what a run explored.
+    pub fn transition(&self, i: usize) -> Option<Transition<'_>> {
+        if i >= self.len {
+            return None;
+        }
+        let (o, a) = (self.obs_size, self.action_size);
+        Some(Transition {
+            obs: &self.obs[i * o..(i + 1) * o],
+            action: &self.actions[i * a..(i + 1) * a],
+            reward: self.rewards[i],
+            next_obs: &self.next_obs[i * o..(i + 1) * o],
+            terminated: self.terminated[i],
+            truncated: self.truncated[i],
+        })
+    }
+
     /// Whether the `i`-th stored slot was a truncation (for tests and diagnostics).
     pub fn truncated_at(&self, i: usize) -> bool {
         self.truncated[i]
@@ -348,6 +365,22 @@ mod tests {
             assert_eq!(batch.next_obs[2 * i], batch.rewards[i] + 0.5);
             assert_eq!(batch.actions[i], batch.rewards[i]);
         }
+    }
+
+    #[test]
+    fn transition_reads_back_each_slot_in_storage_order() {
+        let mut b = ReplayBuffer::new(3, 2, 1).unwrap();
+        for k in 0..4 {
+            push(&mut b, k as f32, k == 1, k == 2);
+        }
+        // Slot 0 was overwritten by the fourth push.
+        let rewards: Vec<f32> = (0..3).map(|i| b.transition(i).unwrap().reward).collect();
+        assert_eq!(rewards, vec![3.0, 1.0, 2.0]);
+        let t = b.transition(1).unwrap();
+        assert_eq!((t.obs[0], t.next_obs[0], t.action[0]), (1.0, 1.5, 1.0));
+        assert!(t.terminated && !t.truncated);
+        assert!(b.transition(2).unwrap().truncated);
+        assert!(b.transition(3).is_none());
     }
 
     #[test]

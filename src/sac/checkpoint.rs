@@ -20,7 +20,6 @@ use std::path::Path;
 
 use super::agent::Slot;
 use burn::module::{AutodiffModule, Module, ModuleVisitor, Param};
-use burn::optim::Adam;
 use burn::optim::Optimizer;
 use burn::optim::adaptor::OptimizerAdaptor;
 use burn::record::{FullPrecisionSettings, NamedMpkBytesRecorder, Record, Recorder};
@@ -28,6 +27,7 @@ use burn::tensor::Tensor;
 use burn::tensor::backend::{AutodiffBackend, Backend};
 use serde::{Deserialize, Serialize};
 
+use super::adam::FusedAdam;
 use super::agent::{SacAgent, ScalarAdam};
 use super::config::SacConfig;
 use super::networks::{Actor, TwinCritic, lift_critic};
@@ -132,9 +132,10 @@ pub struct LoadOptions {
     pub seed: u64,
 }
 
-type ActorOptimRecord<B> = <OptimizerAdaptor<Adam, Actor<B>, B> as Optimizer<Actor<B>, B>>::Record;
+type ActorOptimRecord<B> =
+    <OptimizerAdaptor<FusedAdam, Actor<B>, B> as Optimizer<Actor<B>, B>>::Record;
 type CriticOptimRecord<B> =
-    <OptimizerAdaptor<Adam, TwinCritic<B>, B> as Optimizer<TwinCritic<B>, B>>::Record;
+    <OptimizerAdaptor<FusedAdam, TwinCritic<B>, B> as Optimizer<TwinCritic<B>, B>>::Record;
 
 /// Everything of a [`SacAgent`], as one Burn record.
 #[derive(Record)]

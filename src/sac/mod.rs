@@ -2,6 +2,7 @@
 //! agent, checkpoints and the gradient-step benchmark. Only this folder imports Burn; it knows
 //! nothing of MuJoCo.
 
+pub mod adam;
 pub mod agent;
 pub mod bench;
 pub mod buffer;

@@ -147,10 +147,19 @@ impl PegInHoleEnv {
         Ok(())
     }
 
-    /// Load a robot by name with the task at `task_path` and the default evaluation starts.
+    /// Load a robot by name with `task` and the fixed evaluation starts, their hole-position
+    /// errors scaled to the task's `goal_error_radius` (the file's are drawn in a 1.5 mm disk):
+    /// a task without error is evaluated on the exact hole, the nominal one unchanged.
     pub fn by_name(robot: &str, task: TaskConfig) -> Result<Self> {
         let profile = RobotProfile::by_name(robot)?;
-        let starts = crate::config::load_eval_starts(&crate::config::default_eval_starts_path())?;
+        let scale = task.start.goal_error_radius / crate::config::EVAL_STARTS_ERROR_RADIUS;
+        let starts = crate::config::load_eval_starts(&crate::config::default_eval_starts_path())?
+            .into_iter()
+            .map(|s| EpisodeStart {
+                tip: s.tip,
+                goal_error: s.goal_error.map(|e| e * scale),
+            })
+            .collect();
         Self::new(profile, task, starts)
     }
 
