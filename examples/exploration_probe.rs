@@ -21,6 +21,8 @@ use pegrl::study::scenarios::load_agent;
 
 /// The tip is "at the face" below this height above the top face (m).
 const NEAR_FACE: f64 = 0.002;
+/// "Near the axis": within this of the hole axis (m).
+const NEAR_AXIS: f64 = 0.001;
 /// Rewards above this end an episode with the success bonus.
 const SUCCESS_REWARD: f32 = 50.0;
 /// Lateral buckets (m) of the value read-out.
@@ -90,7 +92,7 @@ fn transitions(buffer: &ReplayBuffer, from: usize, to: usize) -> Vec<Transition<
 fn print_chunks(task: &TaskConfig, buffer: &ReplayBuffer, chunk: usize) {
     let gap = task.hole.clearance / 2.0;
     println!(
-        "| steps | episodes | successes | collisions | timeouts | at the face % | closest to the axis there (mm) | at the face within the gap % | deepest tip (mm) | mean force at the face (N) |"
+        "| steps | episodes | successes | collisions | timeouts | at the face % | closest to the axis there (mm) | at the face within the gap % | deepest tip within 1 mm of the axis (mm) | mean force at the face (N) |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for from in (0..buffer.len()).step_by(chunk) {
@@ -106,9 +108,12 @@ fn print_chunks(task: &TaskConfig, buffer: &ReplayBuffer, chunk: usize) {
             .collect();
         let closest = face.iter().map(|s| s.lateral).fold(f64::INFINITY, f64::min);
         let in_gap = face.iter().filter(|s| s.lateral < gap).count();
+        // Only near the axis: beside the hole block the tip can go below the face level.
         let deepest = rows
             .iter()
-            .map(|t| seen(task, t.next_obs).height)
+            .map(|t| seen(task, t.next_obs))
+            .filter(|s| s.lateral < NEAR_AXIS)
+            .map(|s| s.height)
             .fold(f64::INFINITY, f64::min);
         let force = match face.len() {
             0 => "–".to_string(),
@@ -118,7 +123,7 @@ fn print_chunks(task: &TaskConfig, buffer: &ReplayBuffer, chunk: usize) {
             ),
         };
         println!(
-            "| {}–{}k | {} | {successes} | {collisions} | {timeouts} | {:.1} | {} | {:.2} | {:.2} | {force} |",
+            "| {}–{}k | {} | {successes} | {collisions} | {timeouts} | {:.1} | {} | {:.2} | {} | {force} |",
             from / 1000,
             (from + rows.len()) / 1000,
             successes + collisions + timeouts,
@@ -129,7 +134,11 @@ fn print_chunks(task: &TaskConfig, buffer: &ReplayBuffer, chunk: usize) {
                 format!("{:.2}", 1e3 * closest)
             },
             100.0 * in_gap as f64 / face.len().max(1) as f64,
-            1e3 * deepest,
+            if deepest.is_finite() {
+                format!("{:.2}", 1e3 * deepest)
+            } else {
+                "–".into()
+            },
         );
     }
 }
