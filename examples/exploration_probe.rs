@@ -5,7 +5,8 @@
 //! plain SAC does not find the hole (docs/experiments.md, 2026-12-16).
 //!
 //! Positions come from the observation's goal error, so they are exact only on a task without
-//! hole-position error (configs/task-paper.toml).
+//! hole-position error (configs/task-paper.toml). Chunks count from the oldest transition the
+//! buffer still holds (a run's buffer holds all of its steps up to `buffer_size`).
 //!
 //! cargo run --release --example exploration_probe -- TASK.toml RUN.buffer CHUNK [MODEL.mpk]
 
@@ -72,11 +73,6 @@ fn run() -> Result<()> {
         .ok_or_else(|| Error::Invalid(format!("CHUNK = {chunk:?} is not a positive number")))?;
     let bytes = std::fs::read(buffer).map_err(Error::io_at(Path::new(buffer)))?;
     let buffer = ReplayBuffer::from_bytes(&bytes)?;
-    if buffer.len() == buffer.capacity() {
-        return Err(Error::Invalid(
-            "the buffer is full: its storage order is no longer the step order".into(),
-        ));
-    }
     print_chunks(&task, &buffer, chunk);
     if let Some(model) = model {
         let from = buffer.len().saturating_sub(chunk);
@@ -85,8 +81,12 @@ fn run() -> Result<()> {
     Ok(())
 }
 
+/// The `from`-th to `to`-th oldest stored transitions, in step order.
 fn transitions(buffer: &ReplayBuffer, from: usize, to: usize) -> Vec<Transition<'_>> {
-    (from..to).filter_map(|i| buffer.transition(i)).collect()
+    let (oldest, n) = (buffer.oldest(), buffer.capacity());
+    (from..to)
+        .filter_map(|k| buffer.transition((oldest + k) % n))
+        .collect()
 }
 
 fn print_chunks(task: &TaskConfig, buffer: &ReplayBuffer, chunk: usize) {

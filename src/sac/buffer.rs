@@ -130,8 +130,17 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    /// The `i`-th stored slot (in storage order; the oldest is at `pos` once the ring is
-    /// full), or `None` past the filled rows. For diagnostics of what a run explored.
+    /// The slot of the oldest stored transition (0 until the ring is full).
+    pub fn oldest(&self) -> usize {
+        if self.len < self.capacity {
+            0
+        } else {
+            self.pos
+        }
+    }
+
+    /// The `i`-th stored slot (in storage order; the oldest is at [`Self::oldest`]), or `None`
+    /// past the filled rows. For diagnostics of what a run explored.
     pub fn transition(&self, i: usize) -> Option<Transition<'_>> {
         if i >= self.len {
             return None;
@@ -381,6 +390,8 @@ mod tests {
         assert!(t.terminated && !t.truncated);
         assert!(b.transition(2).unwrap().truncated);
         assert!(b.transition(3).is_none());
+        assert_eq!(b.oldest(), 1);
+        assert_eq!(ReplayBuffer::new(3, 2, 1).unwrap().oldest(), 0);
     }
 
     #[test]
