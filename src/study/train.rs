@@ -118,12 +118,27 @@ pub struct BestRecord {
     pub step: u64,
     pub success_pct: f64,
     pub mean_steps: f64,
+    /// Absent in records written before collisions counted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collisions: Option<usize>,
 }
 
 impl BestRecord {
+    /// More successes; at equal success fewer collisions, then fewer steps. Without the
+    /// collision rank, a run that never succeeds keeps the agent that crashes soonest (seen:
+    /// plain SAC's selected agents pressed past the force limit, docs/experiments.md).
     fn beaten_by(&self, r: &EvalReport) -> bool {
-        r.success_rate_pct > self.success_pct
-            || (r.success_rate_pct == self.success_pct && r.mean_steps < self.mean_steps)
+        use std::cmp::Ordering::*;
+        let collisions = self.collisions.map_or(Equal, |c| c.cmp(&r.collisions));
+        match r.success_rate_pct.total_cmp(&self.success_pct) {
+            Greater => true,
+            Less => false,
+            Equal => match collisions {
+                Greater => true,
+                Less => false,
+                Equal => r.mean_steps < self.mean_steps,
+            },
+        }
     }
 }
 
@@ -1094,6 +1109,7 @@ fn keep_if_best(
         step: info.env_steps,
         success_pct: v.success_rate_pct,
         mean_steps: v.mean_steps,
+        collisions: Some(v.collisions),
     };
     agent.save(&files.best, info)?;
     let json = serde_json::to_vec_pretty(&record)
@@ -1150,20 +1166,31 @@ mod tests {
     }
 
     #[test]
-    fn best_is_more_success_then_fewer_steps() {
+    fn best_is_more_success_then_fewer_collisions_then_fewer_steps() {
         let record = BestRecord {
             step: 1,
             success_pct: 50.0,
             mean_steps: 100.0,
+            collisions: Some(10),
         };
-        let report = |success_rate_pct, mean_steps| EvalReport {
+        let report = |success_rate_pct, collisions, mean_steps| EvalReport {
             success_rate_pct,
+            collisions,
             mean_steps,
             ..Default::default()
         };
-        assert!(record.beaten_by(&report(55.0, 150.0)));
-        assert!(record.beaten_by(&report(50.0, 90.0)));
-        assert!(!record.beaten_by(&report(50.0, 100.0)));
-        assert!(!record.beaten_by(&report(45.0, 10.0)));
+        assert!(record.beaten_by(&report(55.0, 40, 150.0)));
+        assert!(record.beaten_by(&report(50.0, 5, 150.0)));
+        assert!(record.beaten_by(&report(50.0, 10, 90.0)));
+        assert!(!record.beaten_by(&report(50.0, 12, 50.0)));
+        assert!(!record.beaten_by(&report(50.0, 10, 100.0)));
+        assert!(!record.beaten_by(&report(45.0, 0, 10.0)));
+        // A record from before collisions counted ranks on success and steps.
+        let old = BestRecord {
+            collisions: None,
+            ..record
+        };
+        assert!(old.beaten_by(&report(50.0, 12, 90.0)));
+        assert!(!old.beaten_by(&report(50.0, 0, 110.0)));
     }
 }
