@@ -272,6 +272,13 @@ pub struct StudyArgs {
     /// per-run rows, the spread over seeds, the evaluation curves; seeds.{md,json,png} in --out.
     #[arg(long, value_name = "DIR")]
     pub collect: Option<PathBuf>,
+    /// With --collect: also every run's selected agent and both scripted searches on the
+    /// robustness variants; robustness.{md,json,png} in --out (long: minutes per run).
+    #[arg(long)]
+    pub robustness: bool,
+    /// With --robustness: the variants [default: configs/robustness.toml].
+    #[arg(long)]
+    pub variants: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -651,6 +658,12 @@ fn run_study(a: StudyArgs) -> Result<()> {
     if a.seeds.is_empty() && (a.jobs != 2 || !a.recipes.is_empty()) {
         bail!("--jobs and --recipes set the runs of --seeds; they need --seeds");
     }
+    if a.collect.is_none() && (a.robustness || a.variants.is_some()) {
+        bail!("--robustness and --variants report on finished runs; they need --collect");
+    }
+    if a.variants.is_some() && !a.robustness {
+        bail!("--variants sets the variants of --robustness; it needs --robustness");
+    }
     if let Some(dir) = &a.collect {
         return collect_seeds(dir, &a);
     }
@@ -743,6 +756,26 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
         dir.display(),
         a.out.join("seeds.md").display()
     );
+    if a.robustness {
+        let path = a
+            .variants
+            .clone()
+            .unwrap_or_else(|| project_root().join("configs/robustness.toml"));
+        let variants = robustness::load_variants(&path, &task)?;
+        let contenders = collect::robustness_contenders(dir)?;
+        let cells = robustness::run(
+            &contenders,
+            &variants,
+            &task,
+            &pegrl::config::default_eval_starts_path(),
+            2,
+        )?;
+        robustness::write_report(&a.out, &variants, &contenders, &cells)?;
+        println!(
+            "robustness per seed in {}",
+            a.out.join("robustness.md").display()
+        );
+    }
     Ok(())
 }
 

@@ -359,6 +359,20 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             &["study", "--config", "configs/sac.toml"],
             "--config sets the study's training runs; it needs --train",
         ),
+        case(
+            &["study", "--robustness"],
+            "--robustness and --variants report on finished runs; they need --collect",
+        ),
+        case(
+            &[
+                "study",
+                "--collect",
+                "checkpoints/seeds",
+                "--variants",
+                "configs/robustness.toml",
+            ],
+            "--variants sets the variants of --robustness; it needs --robustness",
+        ),
         Case {
             args: train(&["--resume", "--init", &existing], &out("a.mpk")),
             names: "--resume and --init cannot be combined".into(),

@@ -1,6 +1,6 @@
 //! `pegrl study --train --seeds` and `--collect` on tiny recipes: two seeds of a UR5e run and
 //! a fine-tuning run from it, two processes at once, the report over the four runs, and a
-//! rerun that resumes rather than retrains.
+//! rerun that resumes rather than retrains, and the robustness table per seed.
 
 use std::path::Path;
 
@@ -97,6 +97,35 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
         std::fs::read_to_string(&log).unwrap().lines().count(),
         before
     );
+
+    // The robustness table per seed: every run's selected agent and both searches per arm.
+    let variants = dir.join("variants.toml");
+    std::fs::write(
+        &variants,
+        "[[variant]]\nname = \"friction 0.8\"\nset = { \"physics.friction\" = 0.8 }\n\
+         starts = { sample = { count = 2, seed = 5 } }\n",
+    )
+    .unwrap();
+    let o = pegrl()
+        .args(["study", "--episodes", "2", "--robustness", "--collect"])
+        .arg(&runs)
+        .arg("--variants")
+        .arg(&variants)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(out.join("robustness.md")).unwrap();
+    for row in [
+        "| friction 0.8 | arm seed 3 |",
+        "| friction 0.8 | tuned seed 4 |",
+        "| friction 0.8 | spiral, ur5e |",
+        "| friction 0.8 | moment, panda |",
+    ] {
+        assert!(md.contains(row), "{row} missing:\n{md}");
+    }
+    assert_eq!(md.lines().count(), 2 + 4 + 4, "{md}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

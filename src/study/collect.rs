@@ -2,7 +2,7 @@
 //! [`crate::study::seeds`]): every run's selected agent (`NAME.best.mpk`) and final agent
 //! (`NAME.mpk`) on the fixed starts of its arm, the selected one also on the other arm; per
 //! recipe the spread over seeds. Markdown, JSON and a chart of the evaluation curves (mean
-//! over seeds and the min–max band).
+//! over seeds and the min–max band); on request the robustness table per seed.
 
 use std::path::{Path, PathBuf};
 
@@ -11,8 +11,10 @@ use serde::Serialize;
 use crate::config::TaskConfig;
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::read_meta;
+use crate::sim::scripted::ScriptParams;
 use crate::study::eval::EvalReport;
 use crate::study::plots::{self, SeedBand, TrainingCurve, read_training_csv};
+use crate::study::robustness::Contender;
 use crate::study::scenarios::evaluate_model;
 use crate::study::stats::wilson_interval;
 use crate::study::train::best_path;
@@ -287,6 +289,39 @@ pub fn collect(
     std::fs::write(&json, text).map_err(Error::io_at(&json))?;
     plots::seed_bands(&out.join("seeds.png"), &bands(&runs))?;
     Ok(runs)
+}
+
+/// The robustness contenders of a seeds folder: every run's selected agent on its arm
+/// (labelled `NAME seed S`), then both scripted searches on every arm the runs use.
+pub fn robustness_contenders(dir: &Path) -> Result<Vec<Contender>> {
+    let mut contenders = Vec::new();
+    let mut arms: Vec<String> = Vec::new();
+    for (name, seed, out) in find_runs(dir)? {
+        let robot = read_meta(&out)?.env_name;
+        if !arms.contains(&robot) {
+            arms.push(robot.clone());
+        }
+        contenders.push(Contender {
+            label: format!("{name} seed {seed}"),
+            robot,
+            model: Some(best_path(&out)),
+            script: None,
+        });
+    }
+    for robot in arms {
+        for (label, params) in [
+            ("spiral", ScriptParams::spiral()),
+            ("moment", ScriptParams::moment()),
+        ] {
+            contenders.push(Contender {
+                label: format!("{label}, {robot}"),
+                robot: robot.clone(),
+                model: None,
+                script: Some(params),
+            });
+        }
+    }
+    Ok(contenders)
 }
 
 /// Per recipe: (step, mean, min, max) of the periodic evaluations across seeds. Evaluations
