@@ -367,20 +367,20 @@ fn arms_differ_in_response_through_the_same_controller() {
 /// 1.5 mm, none on a task without error (the paper's exact hole), doubled at 3 mm.
 #[test]
 fn fixed_starts_take_the_tasks_hole_position_error() {
-    use pegrl::sim::task::goal_error_from_observation;
     let file = load_eval_starts(&default_eval_starts_path()).unwrap();
     for radius in [0.0015, 0.0, 0.003] {
         let mut t = task();
         t.start.goal_error_radius = radius;
-        let mut e = PegInHoleEnv::by_name("ur5e", t.clone()).unwrap();
+        let mut e = PegInHoleEnv::by_name("ur5e", t).unwrap();
         for i in [0, 1, 7] {
-            let obs = e.reset_eval(i).unwrap();
-            let seen = goal_error_from_observation(&t.observation, &obs);
+            e.reset_eval(i).unwrap();
+            // The true goal is on the axis: the given goal's x, y are the error.
+            let seen = e.given_goal();
             let scale = radius / 0.0015;
             for axis in 0..2 {
                 let want = file[i].goal_error[axis] * scale;
                 assert!(
-                    (seen[axis] - want).abs() < 2e-6,
+                    (seen[axis] - want).abs() < 1e-12,
                     "radius {radius}, start {i}, axis {axis}: {} vs {want}",
                     seen[axis]
                 );

@@ -312,22 +312,10 @@ impl ReplayBuffer {
     /// shrinks): a resumed run may be asked for more steps than the first one planned.
     pub fn resized(&self, capacity: usize) -> Result<Self> {
         let mut out = Self::new(capacity, self.obs_size, self.action_size)?;
-        let (o, a) = (self.obs_size, self.action_size);
-        let oldest = if self.len < self.capacity {
-            0
-        } else {
-            self.pos
-        };
+        let oldest = self.oldest();
         for k in 0..self.len {
-            let i = (oldest + k) % self.capacity;
-            out.push(Transition {
-                obs: &self.obs[i * o..(i + 1) * o],
-                action: &self.actions[i * a..(i + 1) * a],
-                reward: self.rewards[i],
-                next_obs: &self.next_obs[i * o..(i + 1) * o],
-                terminated: self.terminated[i],
-                truncated: self.truncated[i],
-            });
+            let t = self.transition((oldest + k) % self.capacity);
+            out.push(t.expect("k < len"));
         }
         Ok(out)
     }
