@@ -314,6 +314,9 @@ pub struct BenchArgs {
     /// Training steps timed per robot (end to end, after warm-up).
     #[arg(long, default_value_t = 1500)]
     pub train_steps: u64,
+    /// SAC configuration timed [default: configs/sac.toml, the shipped one].
+    #[arg(long)]
+    pub sac: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -433,12 +436,17 @@ fn run_train(args: &TrainArgs) -> Result<()> {
     };
     let summary = train_recipe(&recipe, &run).map_err(with_resume_command)?;
     let e = &summary.final_eval;
+    // A resumed run that was already complete trains nothing: no rate to report.
+    let rate = if summary.run_steps > 0 {
+        format!(", {:.0} steps/s", summary.steps_per_second)
+    } else {
+        String::new()
+    };
     println!(
-        "trained {} for {} steps ({} this run, {:.0} steps/s): eval success {:.1}% over {} starts, mean steps {:.1}; checkpoint {}",
+        "trained {} for {} steps ({} this run{rate}): eval success {:.1}% over {} starts, mean steps {:.1}; checkpoint {}",
         recipe.robot,
         summary.steps,
         summary.run_steps,
-        summary.steps_per_second,
         e.success_rate_pct,
         e.episodes,
         e.mean_steps,
@@ -806,7 +814,14 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Study(a) => run_study(a),
         Command::Robustness(a) => run_robustness(&a),
         Command::Bench(a) => bench_counts(&a)
-            .and_then(|()| bench::run_bench(a.gradient_steps, a.env_steps, a.train_steps))
+            .and_then(|()| {
+                bench::run_bench(
+                    a.sac.as_deref(),
+                    a.gradient_steps,
+                    a.env_steps,
+                    a.train_steps,
+                )
+            })
             .map(|_| ())
             .map_err(Into::into),
         Command::Trace(a) => run_trace(&a),

@@ -347,6 +347,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         ),
         case(&["bench", "--gradient-steps", "0"], "--gradient-steps 0"),
         case(&["bench", "--env-steps", "0"], "--env-steps 0"),
+        case(&["bench", "--sac", "no/such/sac.toml"], "no/such/sac.toml"),
         case(
             &["trace", "--policy", "scripted", "--start", "100"],
             "evaluation start 100",

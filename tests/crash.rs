@@ -305,6 +305,7 @@ fn a_set_cut_between_its_renames_restores_the_buffer_its_checkpoint_names() {
             env_steps: steps,
             task_config: String::new(),
             recipe: None,
+            random_until: None,
         };
         files
             .save_set(

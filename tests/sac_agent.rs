@@ -122,16 +122,47 @@ fn target_follows_online_with_tau_after_updates() {
 
 #[test]
 fn critic_loss_falls_on_a_fixed_batch() {
-    let mut agent =
-        SacAgent::<Backend>::new(small_config(), 6, 2, 11, &Default::default()).unwrap();
-    let b = random_batch(6, 2, 64, 5);
-    let first = agent.update(&b).critic_loss;
-    let mut last = first;
-    for _ in 0..300 {
-        last = agent.update(&b).critic_loss;
+    for critic_layer_norm in [false, true] {
+        let config = SacConfig {
+            critic_layer_norm,
+            ..small_config()
+        };
+        let mut agent = SacAgent::<Backend>::new(config, 6, 2, 11, &Default::default()).unwrap();
+        let b = random_batch(6, 2, 64, 5);
+        let first = agent.update(&b).critic_loss;
+        let mut last = first;
+        for _ in 0..300 {
+            last = agent.update(&b).critic_loss;
+        }
+        assert!(first.is_finite() && last.is_finite());
+        assert!(
+            last < 0.3 * first,
+            "layer norm {critic_layer_norm}: critic loss {first} -> {last}"
+        );
     }
-    assert!(first.is_finite() && last.is_finite());
-    assert!(last < 0.3 * first, "critic loss {first} -> {last}");
+}
+
+/// The critic's LayerNorm is part of the model: it changes the Q-values, and fine-tuning with
+/// a config that drops it is refused rather than silently changing the network.
+#[test]
+fn critic_layer_norm_is_part_of_the_model() {
+    let with = SacConfig {
+        critic_layer_norm: true,
+        ..small_config()
+    };
+    let dev = Default::default();
+    let plain = SacAgent::<Backend>::new(small_config(), 6, 2, 4, &dev).unwrap();
+    let mut normed = SacAgent::<Backend>::new(with.clone(), 6, 2, 4, &dev).unwrap();
+    let b = random_batch(6, 2, 16, 3);
+    assert_ne!(
+        q_values(&plain.critic().valid(), &b.obs, &b.actions, 6, 2),
+        q_values(&normed.critic().valid(), &b.obs, &b.actions, 6, 2),
+        "same weights, LayerNorm on and off, must give different Q-values"
+    );
+    assert!(normed.target_critic().layer_norm && normed.critic().layer_norm);
+    let err = normed.set_learning_config(small_config()).unwrap_err();
+    assert!(err.to_string().contains("critic_layer_norm"), "{err}");
+    assert!(normed.set_learning_config(with).is_ok());
 }
 
 #[test]

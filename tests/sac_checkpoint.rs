@@ -31,6 +31,7 @@ fn info() -> CheckpointInfo {
         env_steps: 1234,
         task_config: "answer = 42".into(),
         recipe: Some("robot = \"toy\"".into()),
+        random_until: Some(1000),
     }
 }
 
@@ -67,6 +68,7 @@ fn save_load_round_trips_bit_for_bit() {
     let meta = agent.save(&path, &info()).unwrap();
     assert_eq!(meta.env_steps, 1234);
     assert_eq!(meta.recipe.as_deref(), Some("robot = \"toy\""));
+    assert_eq!(meta.random_until, Some(1000));
     assert!(
         !dir.read_dir().unwrap().any(|e| e
             .unwrap()
@@ -115,6 +117,26 @@ fn save_load_round_trips_bit_for_bit() {
         )
     };
     assert_eq!(q(&agent), q(&loaded));
+}
+
+/// A critic with LayerNorm loads as one (the flag lives in the stored config, not the tensors).
+#[test]
+fn layer_norm_critic_round_trips() {
+    let dir = tmp_dir("layernorm");
+    let path = dir.join("agent.mpk");
+    let config = pegrl::sac::SacConfig {
+        critic_layer_norm: true,
+        ..small_config()
+    };
+    let mut agent = SacAgent::<Backend>::new(config, 3, 2, 5, &Default::default()).unwrap();
+    let b = random_batch(3, 2, 64, 1);
+    agent.update(&b);
+    agent.save(&path, &info()).unwrap();
+    let mut loaded = load(&path, &keep()).unwrap();
+    assert!(loaded.critic().layer_norm && loaded.target_critic().layer_norm);
+    agent.reseed(3);
+    loaded.reseed(3);
+    assert_eq!(agent.update(&b), loaded.update(&b));
 }
 
 #[test]

@@ -238,6 +238,50 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
     assert_eq!(csv.lines().filter(|l| l.starts_with("demo,")).count(), 2);
 }
 
+/// A run from scratch stopped inside its random warm-up finishes the warm-up when resumed:
+/// no update happens before `learning_starts`, however the run was split.
+#[test]
+fn resume_inside_the_warm_up_keeps_acting_at_random() {
+    let dir = tmp_dir("warmup");
+    let out = dir.join("warm.mpk");
+    let mut env = Pendulum::new(6);
+    let config = SacConfig {
+        learning_starts: 300,
+        ..tiny()
+    };
+    let mut opts = TrainOptions::new(200, 8);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_episodes = 1;
+    train(&mut env, &config, &opts).unwrap();
+    assert_eq!(read_meta(&out).unwrap().random_until, Some(300));
+    let fresh = SacAgent::<Backend>::new(config.clone(), 3, 1, 8, &Default::default()).unwrap();
+    let actor_of = |path: &std::path::Path| {
+        let opts = LoadOptions {
+            keep_optimizer: false,
+            ..Default::default()
+        };
+        let (agent, _) = SacAgent::<Backend>::load(path, &Default::default(), &opts).unwrap();
+        fingerprint(agent.actor())
+    };
+    opts.resume = true;
+    opts.steps = 300;
+    train(&mut env, &config, &opts).unwrap();
+    assert_eq!(
+        actor_of(&out),
+        fingerprint(fresh.actor()),
+        "no update up to step 300"
+    );
+    opts.steps = 400;
+    train(&mut env, &config, &opts).unwrap();
+    assert_ne!(
+        actor_of(&out),
+        fingerprint(fresh.actor()),
+        "it learns after"
+    );
+    assert_eq!(read_meta(&out).unwrap().random_until, Some(300));
+}
+
 /// With `keep_best` every periodic evaluation is followed by a validation on fixed
 /// training-distribution starts, and the agent that validated best is kept apart.
 #[test]

@@ -36,6 +36,7 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
                     env_steps: 0,
                     task_config: String::new(),
                     recipe: None,
+                    random_until: None,
                 },
             )
             .unwrap();

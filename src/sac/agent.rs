@@ -145,6 +145,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
             obs_size,
             action_size,
             &config.critic_hidden,
+            config.critic_layer_norm,
             &mut init_rng,
             device,
         );
@@ -231,6 +232,12 @@ impl<B: AutodiffBackend> SacAgent<B> {
                 self.config.actor_hidden,
                 config.critic_hidden,
                 self.config.critic_hidden
+            )));
+        }
+        if config.critic_layer_norm != self.config.critic_layer_norm {
+            return Err(Error::Invalid(format!(
+                "critic_layer_norm = {} differs from the loaded model's {}",
+                config.critic_layer_norm, self.config.critic_layer_norm
             )));
         }
         if config.adam_eps != self.config.adam_eps {

@@ -65,6 +65,10 @@ pub struct CheckpointMeta {
     /// checkpoints of runs without one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recipe: Option<String>,
+    /// The last env step of the run's random warm-up, for a run from scratch; a resume before
+    /// it goes on acting at random. Absent in fine-tuning runs and in older checkpoints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_until: Option<u64>,
     /// The files of the run that belong with this checkpoint (replay buffer, demonstrations,
     /// log), so a resume can refuse or repair a set whose parts are out of step. `None` for
     /// a checkpoint saved on its own, and in version-1 files.
@@ -117,6 +121,8 @@ pub struct CheckpointInfo {
     pub env_steps: u64,
     pub task_config: String,
     pub recipe: Option<String>,
+    /// See [`CheckpointMeta::random_until`].
+    pub random_until: Option<u64>,
 }
 
 /// How to load a checkpoint.
@@ -229,6 +235,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
             sac: self.config.clone(),
             task_config: info.task_config.clone(),
             recipe: info.recipe.clone(),
+            random_until: info.random_until,
             companions: None,
         }
     }

@@ -45,6 +45,9 @@ pub struct SacConfig {
     pub actor_hidden: Vec<usize>,
     /// Hidden layer widths of each critic (paper: 300 then 400; ReLU).
     pub critic_hidden: Vec<usize>,
+    /// LayerNorm (no learned gain or bias) before each ReLU of the critics, as RLPD (Ball et
+    /// al. 2023) uses to keep learning from prior data stable. Off in SB3 and the paper.
+    pub critic_layer_norm: bool,
     /// Adam epsilon. PyTorch/SB3 use 1e-8; Burn's default is 1e-5, so it is set explicitly.
     pub adam_eps: f32,
     /// Weight of the Q-filtered behaviour-cloning term on demonstrated transitions (Nair et
@@ -73,6 +76,7 @@ impl Default for SacConfig {
             log_std_max: 2.0,
             actor_hidden: vec![64, 64],
             critic_hidden: vec![300, 400],
+            critic_layer_norm: false,
             adam_eps: 1e-8,
             bc_weight: 0.0,
             demo_fraction: 0.25,

@@ -97,6 +97,9 @@ impl<B: BackendTrait> Actor<B> {
     }
 }
 
+/// PyTorch's `nn.LayerNorm` default epsilon.
+const LAYER_NORM_EPS: f32 = 1e-5;
+
 /// Two dense layers side by side: weights `[2, in, out]`, biases `[2, 1, out]`.
 #[derive(Module, Debug)]
 pub struct TwinDense<B: BackendTrait> {
@@ -146,6 +149,10 @@ pub struct TwinCritic<B: BackendTrait> {
     pub act_in: Param<Tensor<B, 3>>,
     pub hidden: Vec<TwinDense<B>>,
     pub out: TwinDense<B>,
+    /// Normalize every hidden pre-activation over its features (LayerNorm without a learned
+    /// gain or bias, so the record layout is the same either way). Not a parameter: set from
+    /// `SacConfig::critic_layer_norm` when the critic is built.
+    pub layer_norm: bool,
 }
 
 impl<B: BackendTrait> TwinCritic<B> {
@@ -153,6 +160,7 @@ impl<B: BackendTrait> TwinCritic<B> {
         obs_size: usize,
         action_size: usize,
         hidden: &[usize],
+        layer_norm: bool,
         rng: &mut StdRng,
         device: &B::Device,
     ) -> Self {
@@ -174,6 +182,7 @@ impl<B: BackendTrait> TwinCritic<B> {
             act_in,
             hidden: layers,
             out: TwinDense::new(last, 1, last, true, rng, device),
+            layer_norm,
         }
     }
 
@@ -188,11 +197,25 @@ impl<B: BackendTrait> TwinCritic<B> {
         // tracked action input a plain sum over the critic axis.
         let obs = obs.unsqueeze::<3>().expand([2, n, o]);
         let act = act.unsqueeze::<3>().expand([2, n, a]);
-        let mut x = relu(self.obs_in.forward(obs) + act.matmul(self.act_in.val())); // [2, n, h0]
+        let mut x = self.activate(self.obs_in.forward(obs) + act.matmul(self.act_in.val())); // [2, n, h0]
         for layer in &self.hidden {
-            x = relu(layer.forward(x)); // [2, n, h_i]
+            x = self.activate(layer.forward(x)); // [2, n, h_i]
         }
         self.out.forward(x) // [2, n, 1]
+    }
+
+    /// ReLU of a hidden pre-activation, after LayerNorm when the critic has it (RLPD, Ball et
+    /// al. 2023: bounds the features, and so the Q-values, that extrapolate beyond the data).
+    ///
+    /// # Shapes
+    /// `x: [2, batch, width]` → same
+    fn activate(&self, x: Tensor<B, 3>) -> Tensor<B, 3> {
+        if !self.layer_norm {
+            return relu(x);
+        }
+        let centred = x.clone() - x.mean_dim(2);
+        let variance = centred.clone().powi_scalar(2).mean_dim(2);
+        relu(centred / (variance + LAYER_NORM_EPS).sqrt())
     }
 
     /// The elementwise minimum of the two critics (clipped double-Q, Fujimoto et al. 2018).
@@ -225,6 +248,7 @@ pub fn lift_critic<B: AutodiffBackend>(inner: TwinCritic<B::InnerBackend>) -> Tw
         act_in: lift::<B, 3>(inner.act_in),
         hidden: inner.hidden.into_iter().map(lift_dense::<B>).collect(),
         out: lift_dense::<B>(inner.out),
+        layer_norm: inner.layer_norm,
     }
 }
 
@@ -245,7 +269,7 @@ mod tests {
         let dev = Default::default();
         let mut rng = StdRng::seed_from_u64(0);
         let actor = Actor::<Inner>::new(24, &[64, 64], 9, &mut rng, &dev);
-        let critic = TwinCritic::<Inner>::new(24, 9, &[300, 400], &mut rng, &dev);
+        let critic = TwinCritic::<Inner>::new(24, 9, &[300, 400], false, &mut rng, &dev);
         assert_eq!(
             actor.num_params(),
             24 * 64 + 64 + 64 * 64 + 64 + 2 * (64 * 9 + 9)
@@ -263,12 +287,58 @@ mod tests {
         assert_eq!(critic.min_q(obs, act).dims(), [5, 1]);
     }
 
+    /// With LayerNorm, each hidden pre-activation is centred and scaled to unit variance
+    /// over its features before the ReLU, critic by critic.
+    #[test]
+    fn layer_norm_normalizes_each_hidden_row() {
+        let dev = Default::default();
+        let mut rng = StdRng::seed_from_u64(2);
+        let critic = TwinCritic::<Inner>::new(3, 2, &[5], true, &mut rng, &dev);
+        let obs = Tensor::<Inner, 2>::from_floats([[0.4, -0.2, 0.9], [1.0, 0.5, -0.5]], &dev);
+        let act = Tensor::<Inner, 2>::from_floats([[0.7, -0.1], [0.0, 0.9]], &dev);
+        let q = critic
+            .forward(obs.clone(), act.clone())
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap();
+        let pre = (critic
+            .obs_in
+            .forward(obs.unsqueeze::<3>().expand([2, 2, 3]))
+            + act
+                .unsqueeze::<3>()
+                .expand([2, 2, 2])
+                .matmul(critic.act_in.val()))
+        .into_data()
+        .to_vec::<f32>()
+        .unwrap();
+        let w = critic.out.weight.val().into_data().to_vec::<f32>().unwrap();
+        let b = critic.out.bias.val().into_data().to_vec::<f32>().unwrap();
+        for k in 0..2 {
+            for i in 0..2 {
+                let row = &pre[(k * 2 + i) * 5..(k * 2 + i + 1) * 5];
+                let mean = row.iter().sum::<f32>() / 5.0;
+                let var = row.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / 5.0;
+                let expected: f32 = row
+                    .iter()
+                    .zip(&w[k * 5..(k + 1) * 5])
+                    .map(|(x, w)| ((x - mean) / (var + 1e-5).sqrt()).max(0.0) * w)
+                    .sum::<f32>()
+                    + b[k];
+                assert!(
+                    (expected - q[k * 2 + i]).abs() < 1e-5,
+                    "{expected} vs {}",
+                    q[k * 2 + i]
+                );
+            }
+        }
+    }
+
     /// The split first layer equals one dense layer over `[obs, act]`, critic by critic.
     #[test]
     fn split_first_layer_matches_concatenation() {
         let dev = Default::default();
         let mut rng = StdRng::seed_from_u64(1);
-        let critic = TwinCritic::<Inner>::new(3, 2, &[4], &mut rng, &dev);
+        let critic = TwinCritic::<Inner>::new(3, 2, &[4], false, &mut rng, &dev);
         let obs = Tensor::<Inner, 2>::from_floats([[0.1, -0.2, 0.3], [1.0, 0.5, -0.5]], &dev);
         let act = Tensor::<Inner, 2>::from_floats([[0.7, -0.1], [0.0, 0.9]], &dev);
         let q = critic

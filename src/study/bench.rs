@@ -6,6 +6,7 @@
 //! - per robot, end-to-end training steps/s through the training loop (act + env step + buffer
 //!   + one gradient step + logging and checks).
 
+use std::path::Path;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -59,10 +60,18 @@ pub fn training_throughput(
     Ok(steps as f64 / (long - short).max(1e-9))
 }
 
-pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> Result<BenchReport> {
+/// The figures for the SAC configuration in `sac_path` (`None`: the shipped `configs/sac.toml`).
+pub fn run_bench(
+    sac_path: Option<&Path>,
+    gradient_steps: usize,
+    env_steps: usize,
+    train_steps: u64,
+) -> Result<BenchReport> {
     let task = TaskConfig::load(&TaskConfig::default_path())?;
-    let sac = SacConfig::load(&crate::config::project_root().join("configs/sac.toml"))?;
-    eprintln!("timing {gradient_steps} SAC gradient steps of configs/sac.toml …");
+    let shipped = crate::config::project_root().join("configs/sac.toml");
+    let sac = SacConfig::load(sac_path.unwrap_or(&shipped))?;
+    let name = sac_path.map_or("configs/sac.toml".into(), |p| p.display().to_string());
+    eprintln!("timing {gradient_steps} SAC gradient steps of {name} …");
     let grad = crate::sac::bench::gradient_step_median(&sac, gradient_steps)?;
     let mut env_reports = Vec::new();
     let mut train_reports = Vec::new();
@@ -83,10 +92,15 @@ pub fn run_bench(gradient_steps: usize, env_steps: usize, train_steps: u64) -> R
         training_steps_per_s: train_reports,
     };
     println!(
-        "SAC gradient step of configs/sac.toml (batch {}, actor {:?}, critics {:?}, obs 24, act 9, cloning weight {} on {:.0} % demonstrations): median {:.2} ms over {} steps (target ≤ 8 ms)",
+        "SAC gradient step of {name} (batch {}, actor {:?}, critics {:?}{}, obs 24, act 9, cloning weight {} on {:.0} % demonstrations): median {:.2} ms over {} steps (target ≤ 8 ms)",
         sac.batch_size,
         sac.actor_hidden,
         sac.critic_hidden,
+        if sac.critic_layer_norm {
+            " with LayerNorm"
+        } else {
+            ""
+        },
         sac.bc_weight,
         100.0 * sac.demo_fraction,
         report.gradient_step_ms,

@@ -459,6 +459,9 @@ struct Run<'a> {
     start_step: u64,
     /// From scratch: random actions for `learning_starts` steps after the demonstrations.
     warmup: bool,
+    /// The last step of that random warm-up: set when the demonstrations end, or from the
+    /// checkpoint on resume (so a run stopped inside its warm-up finishes it).
+    random_until: Option<u64>,
     run_steps: u64,
     buffer: ReplayBuffer,
     demos: ReplayBuffer,
@@ -627,7 +630,7 @@ impl<'a> Run<'a> {
             demo_rows: (cfg.demo_fraction * cfg.batch_size as f32).round() as usize,
             run_steps: opts.steps.saturating_sub(start_step),
             bar: progress_bar(opts, start_step),
-            last_saved: meta.map(|m| m.env_steps),
+            last_saved: meta.as_ref().map(|m| m.env_steps),
             random_action: vec![0.0f32; sizes.1],
             opts,
             files,
@@ -636,6 +639,7 @@ impl<'a> Run<'a> {
             rng,
             start_step,
             warmup,
+            random_until: meta.as_ref().and_then(|m| m.random_until),
             buffer,
             demos,
             demo_steps: 0,
@@ -658,6 +662,7 @@ impl<'a> Run<'a> {
             env_steps: steps,
             task_config: self.opts.task_config.clone(),
             recipe: self.opts.recipe.clone(),
+            random_until: self.random_until,
         }
     }
 
@@ -731,6 +736,9 @@ impl<'a> Run<'a> {
         // `learning_starts` random steps follow the demonstrations, so the critic also sees
         // what bad actions lead to.
         let first_step = self.start_step + self.demo_steps + 1;
+        if self.warmup {
+            self.random_until = Some(first_step - 1 + self.cfg.learning_starts);
+        }
         let mut episode = Episode {
             obs: env.reset(&mut self.rng)?,
             ret: 0.0,
@@ -747,8 +755,8 @@ impl<'a> Run<'a> {
     }
 
     fn step(&mut self, env: &mut dyn Environment, step: u64, ep: &mut Episode) -> Result<()> {
-        let random_until = self.start_step + self.demo_steps + self.cfg.learning_starts;
-        let action = if self.warmup && step <= random_until {
+        let warming_up = self.random_until.is_some_and(|last| step <= last);
+        let action = if warming_up {
             for x in self.random_action.iter_mut() {
                 *x = self.rng.gen_range(-1.0..=1.0);
             }
@@ -764,10 +772,9 @@ impl<'a> Run<'a> {
 
         // From scratch: learn after `learning_starts` (SB3: `num_timesteps > learning_starts`).
         // From a checkpoint: as soon as the fresh buffer holds one batch.
-        let ready = if self.warmup {
-            step > random_until
-        } else {
-            self.buffer.len() >= self.cfg.batch_size
+        let ready = match self.random_until {
+            Some(_) => !warming_up,
+            None => self.buffer.len() >= self.cfg.batch_size,
         };
         if ready {
             self.update(step)?;
