@@ -11,6 +11,7 @@ pub mod config;
 pub mod distribution;
 pub mod losses;
 pub mod networks;
+pub mod normed_relu;
 pub mod policy;
 pub mod polyak;
 

@@ -19,6 +19,8 @@ use burn::tensor::{Tensor, TensorData};
 use rand::Rng;
 use rand::rngs::StdRng;
 
+use super::normed_relu::layer_norm_relu;
+
 /// The one concrete backend of pegrl: CPU ndarray (single-threaded) with autodiff.
 pub type Backend = burn::backend::Autodiff<burn::backend::NdArray<f32>>;
 
@@ -96,9 +98,6 @@ impl<B: BackendTrait> Actor<B> {
         (self.mean.forward(x.clone()), self.log_std.forward(x))
     }
 }
-
-/// PyTorch's `nn.LayerNorm` default epsilon.
-const LAYER_NORM_EPS: f32 = 1e-5;
 
 /// Two dense layers side by side: weights `[2, in, out]`, biases `[2, 1, out]`.
 #[derive(Module, Debug)]
@@ -210,12 +209,11 @@ impl<B: BackendTrait> TwinCritic<B> {
     /// # Shapes
     /// `x: [2, batch, width]` → same
     fn activate(&self, x: Tensor<B, 3>) -> Tensor<B, 3> {
-        if !self.layer_norm {
-            return relu(x);
+        if self.layer_norm {
+            layer_norm_relu(x)
+        } else {
+            relu(x)
         }
-        let centred = x.clone() - x.mean_dim(2);
-        let variance = centred.clone().powi_scalar(2).mean_dim(2);
-        relu(centred / (variance + LAYER_NORM_EPS).sqrt())
     }
 
     /// The elementwise minimum of the two critics (clipped double-Q, Fujimoto et al. 2018).
