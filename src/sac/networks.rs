@@ -285,20 +285,36 @@ mod tests {
         assert_eq!(critic.min_q(obs, act).dims(), [5, 1]);
     }
 
-    /// With LayerNorm, each hidden pre-activation is centred and scaled to unit variance
-    /// over its features before the ReLU, critic by critic.
-    #[test]
-    fn layer_norm_normalizes_each_hidden_row() {
+    /// A critic with one hidden layer of `width` on observations of 3 and actions of 2, two
+    /// input rows, and its Q-values `[critic][row]` flattened.
+    fn two_rows(
+        width: usize,
+        layer_norm: bool,
+        seed: u64,
+    ) -> (
+        TwinCritic<Inner>,
+        Tensor<Inner, 2>,
+        Tensor<Inner, 2>,
+        Vec<f32>,
+    ) {
         let dev = Default::default();
-        let mut rng = StdRng::seed_from_u64(2);
-        let critic = TwinCritic::<Inner>::new(3, 2, &[5], true, &mut rng, &dev);
-        let obs = Tensor::<Inner, 2>::from_floats([[0.4, -0.2, 0.9], [1.0, 0.5, -0.5]], &dev);
+        let mut rng = StdRng::seed_from_u64(seed);
+        let critic = TwinCritic::<Inner>::new(3, 2, &[width], layer_norm, &mut rng, &dev);
+        let obs = Tensor::<Inner, 2>::from_floats([[0.1, -0.2, 0.3], [1.0, 0.5, -0.5]], &dev);
         let act = Tensor::<Inner, 2>::from_floats([[0.7, -0.1], [0.0, 0.9]], &dev);
         let q = critic
             .forward(obs.clone(), act.clone())
             .into_data()
             .to_vec::<f32>()
             .unwrap();
+        (critic, obs, act, q)
+    }
+
+    /// With LayerNorm, each hidden pre-activation is centred and scaled to unit variance
+    /// over its features before the ReLU, critic by critic.
+    #[test]
+    fn layer_norm_normalizes_each_hidden_row() {
+        let (critic, obs, act, q) = two_rows(5, true, 2);
         let pre = (critic
             .obs_in
             .forward(obs.unsqueeze::<3>().expand([2, 2, 3]))
@@ -334,16 +350,7 @@ mod tests {
     /// The split first layer equals one dense layer over `[obs, act]`, critic by critic.
     #[test]
     fn split_first_layer_matches_concatenation() {
-        let dev = Default::default();
-        let mut rng = StdRng::seed_from_u64(1);
-        let critic = TwinCritic::<Inner>::new(3, 2, &[4], false, &mut rng, &dev);
-        let obs = Tensor::<Inner, 2>::from_floats([[0.1, -0.2, 0.3], [1.0, 0.5, -0.5]], &dev);
-        let act = Tensor::<Inner, 2>::from_floats([[0.7, -0.1], [0.0, 0.9]], &dev);
-        let q = critic
-            .forward(obs.clone(), act.clone())
-            .into_data()
-            .to_vec::<f32>()
-            .unwrap();
+        let (critic, obs, act, q) = two_rows(4, false, 1);
         let x = Tensor::cat(vec![obs, act], 1);
         for k in 0..2 {
             let w_o = critic.obs_in.weight.val().slice(k..k + 1).reshape([3, 4]);
