@@ -23,6 +23,25 @@ fn colour(success_pct: f64) -> RGBColor {
     RGBColor(r as u8, g as u8, 70)
 }
 
+/// Column labels longer than this (characters at 13 px) do not fit in one cell.
+const HEAD_CHARS: usize = 16;
+
+/// `label` in lines of at most `width` characters, broken between words (a longer word keeps
+/// a line to itself).
+fn wrap_words(label: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in label.split_whitespace() {
+        match lines.last_mut() {
+            Some(line) if line.chars().count() + 1 + word.chars().count() <= width => {
+                line.push(' ');
+                line.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
+}
+
 /// `success[row][col]` in %, with row and column labels.
 pub fn success_heatmap(
     path: &Path,
@@ -51,8 +70,12 @@ pub fn success_heatmap(
     .map_err(err)?;
     for (j, c) in cols.iter().enumerate() {
         let x = left + cell_w * j as i32 + cell_w / 2;
-        root.draw(&Text::new(c.clone(), (x, top - 6), head.clone()))
-            .map_err(err)?;
+        let lines = wrap_words(c, HEAD_CHARS);
+        for (k, line) in lines.iter().rev().enumerate() {
+            let y = top - 6 - 16 * k as i32;
+            root.draw(&Text::new(line.to_string(), (x, y), head.clone()))
+                .map_err(err)?;
+        }
     }
     for (i, r) in rows.iter().enumerate() {
         let y = top + cell_h * i as i32;
@@ -79,4 +102,22 @@ pub fn success_heatmap(
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap_words;
+
+    #[test]
+    fn labels_wrap_between_words() {
+        assert_eq!(
+            wrap_words("ur5e_layernorm seed 0", 16),
+            ["ur5e_layernorm", "seed 0"]
+        );
+        assert_eq!(wrap_words("spiral, ur5e", 16), ["spiral, ur5e"]);
+        assert_eq!(
+            wrap_words("averyveryverylongword x", 5),
+            ["averyveryverylongword", "x"]
+        );
+    }
 }
