@@ -282,6 +282,64 @@ fn resume_inside_the_warm_up_keeps_acting_at_random() {
     assert_eq!(read_meta(&out).unwrap().random_until, Some(300));
 }
 
+/// A stop signal that arrives during a periodic evaluation ends it before its next episode:
+/// the run writes its set at once instead of playing the remaining episodes.
+#[test]
+fn a_stop_during_evaluation_abandons_it() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    struct SignalOnEval {
+        inner: Pendulum,
+        stop: Arc<AtomicUsize>,
+        eval_resets: usize,
+    }
+    impl Environment for SignalOnEval {
+        fn observation_size(&self) -> usize {
+            3
+        }
+        fn action_size(&self) -> usize {
+            1
+        }
+        fn reset(&mut self, rng: &mut StdRng) -> pegrl::Result<Vec<f32>> {
+            self.inner.reset(rng)
+        }
+        fn eval_starts(&self) -> usize {
+            self.inner.eval_starts()
+        }
+        fn reset_eval(&mut self, i: usize) -> pegrl::Result<Vec<f32>> {
+            self.eval_resets += 1;
+            self.stop.store(15, Ordering::SeqCst);
+            self.inner.reset_eval(i)
+        }
+        fn step(&mut self, a: &[f32]) -> pegrl::Step {
+            self.inner.step(a)
+        }
+    }
+    let dir = tmp_dir("stop-eval");
+    let out = dir.join("run.mpk");
+    let stop = Arc::new(AtomicUsize::new(0));
+    let mut env = SignalOnEval {
+        inner: Pendulum::new(5),
+        stop: stop.clone(),
+        eval_resets: 0,
+    };
+    let mut opts = TrainOptions::new(1000, 2);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_every = 300;
+    opts.eval_episodes = 5;
+    opts.stop = Some(stop);
+    let err = train(&mut env, &tiny(), &opts).unwrap_err();
+    assert!(
+        matches!(err, pegrl::Error::Interrupted { step: 400, .. }),
+        "{err}"
+    );
+    assert_eq!(env.eval_resets, 1, "one episode started, then abandoned");
+    assert_eq!(read_meta(&out).unwrap().env_steps, 400);
+    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    assert!(!csv.lines().any(|l| l.starts_with("eval,")), "{csv}");
+}
+
 /// With `keep_best` every periodic evaluation is followed by a validation on fixed
 /// training-distribution starts, and the agent that validated best is kept apart.
 #[test]

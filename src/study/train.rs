@@ -881,15 +881,26 @@ impl<'a> Run<'a> {
         (step - self.start_step) as f64 / self.started.elapsed().as_secs_f64().max(1e-9)
     }
 
+    /// The evaluation and validation of `step`. A stop signal abandons them before their next
+    /// episode (nothing is logged); the caller then writes the set and stops.
     fn periodic_eval(&mut self, env: &mut dyn Environment, step: u64, sps: f64) -> Result<()> {
-        let report = evaluate(
+        let opts = self.opts;
+        let mut env = StopBetweenEpisodes {
             env,
+            stop: opts.stop.as_deref(),
+        };
+        let report = evaluate(
+            &mut env,
             &mut Deterministic(&mut self.agent),
-            self.opts.eval_episodes,
-        )?;
+            opts.eval_episodes,
+        );
+        if opts.stop_signal().is_some() {
+            return Ok(());
+        }
+        let report = report?;
         log_eval(self.log.as_mut(), "eval", step, self.episodes, &report, sps)?;
         self.evaluations.push((step, report));
-        self.validate_and_keep_best(env, step, sps)
+        self.validate_and_keep_best(&mut env, step, sps)
     }
 
     fn validate_and_keep_best(
@@ -906,7 +917,11 @@ impl<'a> Run<'a> {
             &mut Deterministic(&mut self.agent),
             self.opts.eval_episodes,
             VALIDATION_SEED,
-        )?;
+        );
+        if self.opts.stop_signal().is_some() {
+            return Ok(());
+        }
+        let v = v?;
         log_eval(self.log.as_mut(), "valid", step, self.episodes, &v, sps)?;
         if self.agent.non_finite().is_some() {
             return Ok(()); // the next checkpoint reports it; never keep it as the best
@@ -1102,6 +1117,47 @@ fn merge_sizes(config: &SacConfig, stored: &SacConfig) -> SacConfig {
 }
 
 /// Save `agent` as the run's best when its validation `v` beats the record so far.
+/// An environment whose episode starts fail once a stop signal is set, so that an evaluation
+/// inside a training run ends at the next episode instead of running all of them.
+struct StopBetweenEpisodes<'a> {
+    env: &'a mut dyn Environment,
+    stop: Option<&'a AtomicUsize>,
+}
+
+impl StopBetweenEpisodes<'_> {
+    fn check(&self) -> Result<()> {
+        match self.stop.map(|s| s.load(Ordering::SeqCst)) {
+            Some(signal) if signal != 0 => Err(Error::Invalid(format!(
+                "evaluation abandoned: signal {signal}"
+            ))),
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Environment for StopBetweenEpisodes<'_> {
+    fn observation_size(&self) -> usize {
+        self.env.observation_size()
+    }
+    fn action_size(&self) -> usize {
+        self.env.action_size()
+    }
+    fn reset(&mut self, rng: &mut StdRng) -> Result<Vec<f32>> {
+        self.check()?;
+        self.env.reset(rng)
+    }
+    fn eval_starts(&self) -> usize {
+        self.env.eval_starts()
+    }
+    fn reset_eval(&mut self, index: usize) -> Result<Vec<f32>> {
+        self.check()?;
+        self.env.reset_eval(index)
+    }
+    fn step(&mut self, action: &[f32]) -> Step {
+        self.env.step(action)
+    }
+}
+
 fn keep_if_best(
     best: &mut Option<BestRecord>,
     v: &EvalReport,
