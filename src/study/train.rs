@@ -1116,7 +1116,6 @@ fn merge_sizes(config: &SacConfig, stored: &SacConfig) -> SacConfig {
     }
 }
 
-/// Save `agent` as the run's best when its validation `v` beats the record so far.
 /// An environment whose episode starts fail once a stop signal is set, so that an evaluation
 /// inside a training run ends at the next episode instead of running all of them.
 struct StopBetweenEpisodes<'a> {
@@ -1158,6 +1157,7 @@ impl Environment for StopBetweenEpisodes<'_> {
     }
 }
 
+/// Save `agent` as the run's best when its validation `v` beats the record so far.
 fn keep_if_best(
     best: &mut Option<BestRecord>,
     v: &EvalReport,
