@@ -26,20 +26,38 @@ fn colour(success_pct: f64) -> RGBColor {
 /// Column labels longer than this (characters at 13 px) do not fit in one cell.
 const HEAD_CHARS: usize = 16;
 
-/// `label` in lines of at most `width` characters, broken between words (a longer word keeps
-/// a line to itself).
+/// `label` in lines of at most `width` characters, broken between words; a longer word is
+/// broken after its underscores (a part longer than `width` keeps a line to itself).
 fn wrap_words(label: &str, width: usize) -> Vec<String> {
     let mut lines: Vec<String> = Vec::new();
     for word in label.split_whitespace() {
-        match lines.last_mut() {
-            Some(line) if line.chars().count() + 1 + word.chars().count() <= width => {
-                line.push(' ');
-                line.push_str(word);
+        for (k, part) in word_parts(word, width).into_iter().enumerate() {
+            match lines.last_mut() {
+                Some(line)
+                    if k == 0 && line.chars().count() + 1 + part.chars().count() <= width =>
+                {
+                    line.push(' ');
+                    line.push_str(&part);
+                }
+                _ => lines.push(part),
             }
-            _ => lines.push(word.to_string()),
         }
     }
     lines
+}
+
+/// `word` in pieces of at most `width` characters cut after underscores, or whole.
+fn word_parts(word: &str, width: usize) -> Vec<String> {
+    let mut parts: Vec<String> = Vec::new();
+    for piece in word.split_inclusive('_') {
+        match parts.last_mut() {
+            Some(part) if part.chars().count() + piece.chars().count() <= width => {
+                part.push_str(piece)
+            }
+            _ => parts.push(piece.to_string()),
+        }
+    }
+    parts
 }
 
 /// `success[row][col]` in %, with row and column labels.
@@ -109,7 +127,7 @@ mod tests {
     use super::wrap_words;
 
     #[test]
-    fn labels_wrap_between_words() {
+    fn labels_wrap_between_words_and_after_underscores() {
         assert_eq!(
             wrap_words("ur5e_layernorm seed 0", 16),
             ["ur5e_layernorm", "seed 0"]
@@ -119,5 +137,10 @@ mod tests {
             wrap_words("averyveryverylongword x", 5),
             ["averyveryverylongword", "x"]
         );
+        assert_eq!(
+            wrap_words("panda_from_ur5e_layernorm seed 1", 16),
+            ["panda_from_ur5e_", "layernorm seed 1"]
+        );
+        assert_eq!(wrap_words("a_b c", 16), ["a_b c"]);
     }
 }
