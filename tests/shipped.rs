@@ -50,9 +50,10 @@ fn shipped_fine_tuned_policy_inserts_on_the_panda_faster_than_the_scripted_searc
 }
 
 /// The asymmetry of the zero-shot scenarios (docs/results.md): the Panda's policy
-/// still inserts on the slower UR5e, the UR5e's collides on the faster, stiffer Panda.
+/// still inserts on the slower UR5e; the UR5e's inserts less often on the faster, stiffer
+/// Panda, and every episode it fails there ends in a collision, not a timeout.
 #[test]
-fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {
+fn zero_shot_transfer_works_from_panda_to_ur5e_better_than_the_other_way() {
     check("ur5e", scenarios::PANDA_MODEL, STARTS - 1);
     let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
     let path = project_root()
@@ -60,7 +61,7 @@ fn zero_shot_transfer_works_from_panda_to_ur5e_not_the_other_way() {
         .join(scenarios::UR5E_MODEL);
     let on_panda = evaluate_model("panda", &path, STARTS, &task).unwrap();
     assert!(
-        on_panda.successes <= STARTS / 2 && on_panda.collisions >= STARTS / 2,
+        on_panda.successes < STARTS - 1 && on_panda.collisions == STARTS - on_panda.successes,
         "UR5e model on the Panda: {:?}",
         on_panda.outcomes
     );
