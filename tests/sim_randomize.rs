@@ -1,5 +1,5 @@
 //! Randomized training cells: every corner of `[randomize]` is reachable and physically stable
-//! on both arms, the scripted search still inserts there, and the environment draws a new cell
+//! on both arms (and of the Panda recipes' own ranges on the Panda), the scripted search still inserts there, and the environment draws a new cell
 //! per training episode while evaluation stays on the nominal one.
 
 use pegrl::config::RobotProfile;
@@ -9,9 +9,14 @@ use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::{Environment, Outcome, Policy};
 use rand::{SeedableRng, rngs::StdRng};
 
-/// The randomized-cell recipe's task (`configs/task-randomized.toml`).
+/// A task of `configs/`.
+fn load(name: &str) -> TaskConfig {
+    TaskConfig::load(&pegrl::config::project_root().join("configs").join(name)).unwrap()
+}
+
+/// The UR5e recipe's task (`configs/task-randomized.toml`).
 fn task() -> TaskConfig {
-    TaskConfig::load(&pegrl::config::project_root().join("configs/task-randomized.toml")).unwrap()
+    load("task-randomized.toml")
 }
 
 /// The 2⁶ corners of the ranges that change the physics (friction, hole x, y, z, clearance,
@@ -47,40 +52,54 @@ fn episode(env: &mut PegInHoleEnv, policy: &mut dyn Policy, start: usize) -> (Ou
     }
 }
 
+/// Every corner of `task`'s ranges builds on `robot` and stays stable, and the moment-guided
+/// search inserts at most of them.
+fn check_corners(task: &TaskConfig, robot: &str) {
+    let ranges = task.randomize.clone().expect("the task has [randomize]");
+    let starts = load_eval_starts(&default_eval_starts_path()).unwrap();
+    let profile = RobotProfile::by_name(robot).unwrap();
+    let (mut ok, mut n, mut peak) = (0, 0, 0.0f64);
+    for (k, cell) in corners(task, &ranges).into_iter().enumerate() {
+        let mut policy = ScriptedPolicy::new(&cell, ScriptParams::moment());
+        let mut env = PegInHoleEnv::new(profile.clone(), cell.clone(), starts.clone())
+            .unwrap_or_else(|e| panic!("{robot} corner {k} ({cell:?}) cannot be built: {e}"));
+        let (outcome, p) = episode(&mut env, &mut policy, k % starts.len());
+        assert_ne!(
+            outcome,
+            Outcome::Unstable,
+            "{robot} corner {k} went unstable"
+        );
+        n += 1;
+        ok += usize::from(outcome == Outcome::Success);
+        peak = peak.max(p);
+    }
+    println!("{robot}: moment-guided search inserts at {ok}/{n} corners, max peak {peak:.1} N");
+    // The script fails at some corners for its own reasons (with the softest servos the
+    // peg's weight leaves the tip 0.8 mm below its hover target, past the script's 0.5 mm
+    // tolerance); the cell itself must stay workable.
+    assert!(
+        ok * 10 >= n * 6,
+        "{robot}: the search inserts at only {ok}/{n} corners"
+    );
+}
+
 #[test]
 fn every_corner_of_the_randomized_cell_is_stable_and_searchable_on_both_arms() {
-    let nominal = task();
-    let ranges = nominal
-        .randomize
-        .clone()
-        .expect("task-randomized.toml has [randomize]");
-    let starts = load_eval_starts(&default_eval_starts_path()).unwrap();
     for robot in ["ur5e", "panda"] {
-        let profile = RobotProfile::by_name(robot).unwrap();
-        let (mut ok, mut n, mut peak) = (0, 0, 0.0f64);
-        for (k, cell) in corners(&nominal, &ranges).into_iter().enumerate() {
-            let mut policy = ScriptedPolicy::new(&cell, ScriptParams::moment());
-            let mut env = PegInHoleEnv::new(profile.clone(), cell.clone(), starts.clone())
-                .unwrap_or_else(|e| panic!("{robot} corner {k} ({cell:?}) cannot be built: {e}"));
-            let (outcome, p) = episode(&mut env, &mut policy, k % starts.len());
-            assert_ne!(
-                outcome,
-                Outcome::Unstable,
-                "{robot} corner {k} went unstable"
-            );
-            n += 1;
-            ok += usize::from(outcome == Outcome::Success);
-            peak = peak.max(p);
-        }
-        println!("{robot}: moment-guided search inserts at {ok}/{n} corners, max peak {peak:.1} N");
-        // The script fails at some corners for its own reasons (with the softest servos the
-        // peg's weight leaves the tip 0.8 mm below its hover target, past the script's 0.5 mm
-        // tolerance); the cell itself must stay workable.
-        assert!(
-            ok * 10 >= n * 6,
-            "{robot}: the search inserts at only {ok}/{n} corners"
-        );
+        check_corners(&task(), robot);
     }
+}
+
+/// The Panda recipes' cells: the servo range in the Panda's own units reaches softer servos
+/// (×0.18) than the UR5e recipe's.
+#[test]
+fn every_corner_of_the_panda_cells_is_stable_and_searchable_on_the_panda() {
+    let panda = load("task-randomized-panda.toml");
+    assert_eq!(
+        panda.randomize.as_ref().unwrap().servo_stiffness,
+        [0.18, 1.1]
+    );
+    check_corners(&panda, "panda");
 }
 
 #[test]
