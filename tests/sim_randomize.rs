@@ -1,6 +1,7 @@
 //! Randomized training cells: every corner of `[randomize]` is reachable and physically stable
-//! on both arms (and of the Panda recipes' own ranges on the Panda), the scripted search still inserts there, and the environment draws a new cell
-//! per training episode while evaluation stays on the nominal one.
+//! on both arms (and every corner of the Panda recipes' own ranges on the Panda), the scripted
+//! search still inserts there, and the environment draws a new cell per training episode while
+//! evaluation stays on the nominal one.
 
 use pegrl::config::RobotProfile;
 use pegrl::config::{RandomizeConfig, TaskConfig, default_eval_starts_path, load_eval_starts};
