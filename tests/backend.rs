@@ -1,6 +1,7 @@
 //! The patched burn-ndarray (vendor/burn-ndarray/PATCH.md) against plain definitions: matmul
 //! on operands that are transposed, sliced, expanded or batched (now passed to GEMM as strided
-//! views instead of copies), reshape without a copy, and the one-pass ReLU backward.
+//! views instead of copies) and written into an unzeroed output, reshape without a copy, and
+//! the one-pass ReLU backward.
 
 use burn::tensor::activation::relu;
 use burn::tensor::{Tensor, TensorData};
@@ -97,6 +98,25 @@ fn batched_and_expanded_matmul_is_the_product_per_batch() {
             n,
         );
         assert_close(&out[c * m * n..(c + 1) * m * n], &want);
+    }
+}
+
+/// The output is never zeroed before GEMM (PATCH.md 4): memory reused from a freed array of
+/// NaNs must not leak into the product.
+#[test]
+fn matmul_writes_every_output_element() {
+    let dev = Default::default();
+    let mut rng = StdRng::seed_from_u64(7);
+    for _ in 0..20 {
+        // Freed arrays of the same size are what the allocator hands out next.
+        drop(Tensor::<Inner, 2>::from_data(
+            TensorData::new(vec![f32::NAN; 35], [5, 7]),
+            &dev,
+        ));
+        let (a, b) = (random(&mut rng, 5 * 3), random(&mut rng, 3 * 7));
+        let ta = Tensor::<Inner, 2>::from_data(TensorData::new(a.clone(), [5, 3]), &dev);
+        let tb = Tensor::<Inner, 2>::from_data(TensorData::new(b.clone(), [3, 7]), &dev);
+        assert_close(&values(ta.matmul(tb)), &naive(&a, &b, 5, 3, 7));
     }
 }
 

@@ -270,17 +270,10 @@ pub fn fingerprint<B: burn::tensor::backend::Backend, M: Module<B>>(m: &M) -> [f
     [f.0, f.1]
 }
 
-/// The SAC update of the shipped configuration (behaviour cloning on, a quarter of the batch
-/// demonstrations), then critic-only steps, from a fixed seed and batch: losses and weights
-/// must follow the recorded trajectory to f32 tolerance. Any restructuring or speed-up of the
-/// update has to reproduce it (recorded from the update at commit 91163df; critic-only steps then also reported an
-/// entropy from next-state log-probabilities, now NaN).
-#[test]
-fn update_reproduces_the_recorded_trajectory() {
-    let cfg = SacConfig {
-        bc_weight: 0.4,
-        ..small_config()
-    };
+/// Six updates from a fixed seed and batch (a quarter of it demonstrations): four full
+/// steps, then two critic-only steps. Returns each step's critic, actor and entropy-coefficient
+/// losses, α and entropy; the actor's, critics' and target critics' weight fingerprints; log α.
+fn trajectory(cfg: SacConfig) -> (Vec<[f32; 5]>, [[f64; 2]; 3], f32) {
     let mut agent = SacAgent::<Backend>::new(cfg, 24, 9, 11, &Default::default()).unwrap();
     let mut batch = random_batch(24, 9, 64, 5);
     for (i, d) in batch.demo.iter_mut().enumerate() {
@@ -310,6 +303,43 @@ fn update_reproduces_the_recorded_trajectory() {
         "stats {seen:?}\nweights {weights:?} log_alpha {}",
         agent.log_alpha()
     );
+    (seen, weights, agent.log_alpha())
+}
+
+/// Each figure of a trajectory against its recording, to f32 tolerance (NaN where recorded NaN).
+fn assert_follows(
+    (seen, weights, log_alpha): (Vec<[f32; 5]>, [[f64; 2]; 3], f32),
+    recorded: [[f32; 5]; 6],
+    recorded_weights: [[f64; 2]; 3],
+    recorded_log_alpha: f32,
+) {
+    for (k, (got, want)) in seen.iter().zip(&recorded).enumerate() {
+        for (g, w) in got.iter().zip(want) {
+            let same = (g.is_nan() && w.is_nan()) || (g - w).abs() <= 1e-4 * (1.0 + w.abs());
+            assert!(same, "step {k}: {got:?} vs recorded {want:?}");
+        }
+    }
+    for (got, want) in weights.iter().zip(&recorded_weights) {
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{weights:?}");
+        }
+    }
+    assert!(
+        (log_alpha - recorded_log_alpha).abs() < 1e-7,
+        "log α {log_alpha}"
+    );
+}
+
+/// The SAC update with behaviour cloning on, then critic-only steps, without LayerNorm: losses
+/// and weights must follow the recorded trajectory to f32 tolerance. Any restructuring or
+/// speed-up of the update has to reproduce it (recorded from the update at commit 91163df;
+/// critic-only steps then also reported an entropy from next-state log-probabilities, now NaN).
+#[test]
+fn update_reproduces_the_recorded_trajectory() {
+    let cfg = SacConfig {
+        bc_weight: 0.4,
+        ..small_config()
+    };
     let nan = f32::NAN;
     let recorded: [[f32; 5]; 6] = [
         [35.14306, -5.2172246, 0.0, 1.0, 5.7479944],
@@ -320,21 +350,36 @@ fn update_reproduces_the_recorded_trajectory() {
         [31.463383, nan, nan, 0.998801, nan],
         [33.304573, nan, nan, 0.998801, nan],
     ];
-    for (k, (got, want)) in seen.iter().zip(&recorded).enumerate() {
-        for (g, w) in got.iter().zip(want) {
-            let same = (g.is_nan() && w.is_nan()) || (g - w).abs() <= 1e-4 * (1.0 + w.abs());
-            assert!(same, "step {k}: {got:?} vs recorded {want:?}");
-        }
-    }
     let recorded_weights = [
         [-2.174509405187564, 16.939622172485283],
         [1.8111793432035483, 39.00301186111951],
         [2.243406076748215, 39.046634689151325],
     ];
-    for (got, want) in weights.iter().zip(&recorded_weights) {
-        for (g, w) in got.iter().zip(want) {
-            assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{weights:?}");
-        }
-    }
-    assert!((agent.log_alpha() - (-0.0011997247)).abs() < 1e-7);
+    assert_follows(trajectory(cfg), recorded, recorded_weights, -0.0011997247);
+}
+
+/// The same with LayerNorm in the critics, as shipped (recorded at commit accbf7f, before the
+/// fused layer took the bias and the first layer's two matmuls in).
+#[test]
+fn layer_norm_update_reproduces_the_recorded_trajectory() {
+    let cfg = SacConfig {
+        bc_weight: 0.4,
+        critic_layer_norm: true,
+        ..small_config()
+    };
+    let nan = f32::NAN;
+    let recorded: [[f32; 5]; 6] = [
+        [33.660244, -4.42251, 0.0, 1.0, 5.7479944],
+        [31.777643, -4.2683706, -0.004404656, 0.99970007, 5.682186],
+        [29.061441, -4.2780657, -0.008753006, 0.9994002, 5.5892124],
+        [32.60299, -4.31869, -0.013159075, 0.99910057, 5.6236587],
+        [29.51202, nan, nan, 0.998801, nan],
+        [30.79476, nan, nan, 0.998801, nan],
+    ];
+    let recorded_weights = [
+        [-2.1667577001207974, 16.940014187327854],
+        [2.0034002188476734, 39.06691472797165],
+        [2.246969150881341, 39.047801317529284],
+    ];
+    assert_follows(trajectory(cfg), recorded, recorded_weights, -0.0011997246);
 }

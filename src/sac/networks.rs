@@ -19,7 +19,7 @@ use burn::tensor::{Tensor, TensorData};
 use rand::Rng;
 use rand::rngs::StdRng;
 
-use super::normed_relu::layer_norm_relu;
+use super::normed_relu::layer_norm_relu_sum;
 
 /// The one concrete backend of pegrl: CPU ndarray (single-threaded) with autodiff.
 pub type Backend = burn::backend::Autodiff<burn::backend::NdArray<f32>>;
@@ -148,8 +148,9 @@ pub struct TwinCritic<B: BackendTrait> {
     pub act_in: Param<Tensor<B, 3>>,
     pub hidden: Vec<TwinDense<B>>,
     pub out: TwinDense<B>,
-    /// Normalize every hidden pre-activation over its features (LayerNorm without a learned
-    /// gain or bias, so the record layout is the same either way). Not a parameter: set from
+    /// Normalize every hidden pre-activation over its features before its ReLU (LayerNorm
+    /// without a learned gain or bias, so the record layout is the same either way; RLPD, Ball
+    /// et al. 2023: bounds the features, and so the Q-values, that extrapolate beyond the data). Not a parameter: set from
     /// `SacConfig::critic_layer_norm` when the critic is built.
     pub layer_norm: bool,
 }
@@ -196,24 +197,23 @@ impl<B: BackendTrait> TwinCritic<B> {
         // tracked action input a plain sum over the critic axis.
         let obs = obs.unsqueeze::<3>().expand([2, n, o]);
         let act = act.unsqueeze::<3>().expand([2, n, a]);
-        let mut x = self.activate(self.obs_in.forward(obs) + act.matmul(self.act_in.val())); // [2, n, h0]
+        let act_part = act.matmul(self.act_in.val());
+        if self.layer_norm {
+            // The bias adds and the action part's sum happen inside the fused layer.
+            let mut x = layer_norm_relu_sum(
+                vec![obs.matmul(self.obs_in.weight.val()), act_part],
+                self.obs_in.bias.val(),
+            ); // [2, n, h0]
+            for layer in &self.hidden {
+                x = layer_norm_relu_sum(vec![x.matmul(layer.weight.val())], layer.bias.val());
+            }
+            return self.out.forward(x); // [2, n, 1]
+        }
+        let mut x = relu(self.obs_in.forward(obs) + act_part); // [2, n, h0]
         for layer in &self.hidden {
-            x = self.activate(layer.forward(x)); // [2, n, h_i]
+            x = relu(layer.forward(x)); // [2, n, h_i]
         }
         self.out.forward(x) // [2, n, 1]
-    }
-
-    /// ReLU of a hidden pre-activation, after LayerNorm when the critic has it (RLPD, Ball et
-    /// al. 2023: bounds the features, and so the Q-values, that extrapolate beyond the data).
-    ///
-    /// # Shapes
-    /// `x: [2, batch, width]` → same
-    fn activate(&self, x: Tensor<B, 3>) -> Tensor<B, 3> {
-        if self.layer_norm {
-            layer_norm_relu(x)
-        } else {
-            relu(x)
-        }
     }
 
     /// The elementwise minimum of the two critics (clipped double-Q, Fujimoto et al. 2018).
