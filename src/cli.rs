@@ -787,16 +787,17 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
     Ok(())
 }
 
-/// Every count of `bench` must be at least 1 (a median of nothing is no figure).
+/// Every count of `bench` must be at least 1 (a median of nothing is no figure), and the
+/// training rate, a difference of two timed runs, needs 100 steps to rise above the noise.
 fn bench_counts(a: &BenchArgs) -> pegrl::Result<()> {
-    for (flag, n) in [
-        ("--gradient-steps", a.gradient_steps as u64),
-        ("--env-steps", a.env_steps as u64),
-        ("--train-steps", a.train_steps),
+    for (flag, n, least) in [
+        ("--gradient-steps", a.gradient_steps as u64, 1),
+        ("--env-steps", a.env_steps as u64, 1),
+        ("--train-steps", a.train_steps, 100),
     ] {
-        if n == 0 {
+        if n < least {
             return Err(pegrl::Error::Invalid(format!(
-                "{flag} 0: must be at least 1"
+                "{flag} {n}: must be at least {least}"
             )));
         }
     }

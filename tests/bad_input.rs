@@ -338,6 +338,10 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         ),
         case(&["bench", "--train-steps", "0"], "--train-steps 0"),
         case(
+            &["bench", "--train-steps", "1"],
+            "--train-steps 1: must be at least 100",
+        ),
+        case(
             &["train", "--robot", "ur5e", "--steps", "many"],
             "invalid value 'many' for '--steps <STEPS>'",
         ),

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::config::TaskConfig;
 use crate::env::Environment;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::sac::SacConfig;
 use crate::sim::PegInHoleEnv;
 use crate::sim::bench::{EnvBench, bench_env};
@@ -57,7 +57,14 @@ pub fn training_throughput(
     };
     let short = timed_run(warm)?;
     let long = timed_run(warm + steps)?;
-    Ok(steps as f64 / (long - short).max(1e-9))
+    if long <= short {
+        return Err(Error::Invalid(format!(
+            "training rate not measurable: {} more steps took no longer ({long:.3} s against \
+             {short:.3} s); time more of them (--train-steps)",
+            steps
+        )));
+    }
+    Ok(steps as f64 / (long - short))
 }
 
 /// The figures for the SAC configuration in `sac_path` (`None`: the shipped `configs/sac.toml`).

@@ -60,6 +60,8 @@ pub struct RunResult {
     pub first_95: Option<f64>,
     /// Lowest periodic evaluation after `first_95`, %.
     pub min_after_95: Option<f64>,
+    /// The run started from another agent (its recipe has an `init`).
+    pub fine_tuned: bool,
     #[serde(skip)]
     pub curve: TrainingCurve,
 }
@@ -110,6 +112,9 @@ pub fn evaluate_run(
 ) -> Result<RunResult> {
     let meta = read_meta(out)?;
     let robot = meta.env_name.clone();
+    let fine_tuned = (meta.recipe.as_deref())
+        .and_then(|r| r.parse::<toml::Table>().ok())
+        .is_some_and(|r| r.contains_key("init"));
     let best = best_path(out);
     let selected = evaluate_model(&robot, &best, episodes, task)?;
     let last = evaluate_model(&robot, out, episodes, task)?;
@@ -134,15 +139,17 @@ pub fn evaluate_run(
         other_arm: AgentFigures::of(&other),
         first_95,
         min_after_95,
+        fine_tuned,
         curve,
     })
 }
 
-/// Mean, population standard deviation, minimum and maximum.
+/// Mean, population standard deviation, median, minimum and maximum.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
 pub struct Spread {
     pub mean: f64,
     pub std: f64,
+    pub median: f64,
     pub min: f64,
     pub max: f64,
 }
@@ -155,9 +162,18 @@ impl Spread {
         let n = values.len() as f64;
         let mean = values.iter().sum::<f64>() / n;
         let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        let mut sorted = values.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let half = sorted.len() / 2;
+        let median = if sorted.len() % 2 == 1 {
+            sorted[half]
+        } else {
+            (sorted[half - 1] + sorted[half]) / 2.0
+        };
         Some(Self {
             mean,
             std: var.sqrt(),
+            median,
             min: values.iter().copied().fold(f64::INFINITY, f64::min),
             max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         })
@@ -179,6 +195,17 @@ pub struct RecipeSpread {
     pub seeds_reaching_95: usize,
     /// Lowest evaluation after first reaching 95 %, over those seeds.
     pub min_after_95: Option<f64>,
+    /// For a fine-tuning recipe: per seed, its first 95 % over that of the run from scratch on
+    /// the same arm and seed (the seeds where both reached it).
+    pub first_95_vs_scratch: Option<Spread>,
+}
+
+/// A fine-tuning run's first 95 % over that of the run from scratch on its arm and seed.
+fn ratio_to_scratch(run: &RunResult, runs: &[RunResult]) -> Option<f64> {
+    let scratch = runs
+        .iter()
+        .find(|r| !r.fine_tuned && r.robot == run.robot && r.seed == run.seed)?;
+    Some(run.first_95? / scratch.first_95?)
 }
 
 /// Per recipe, in the order the runs come.
@@ -197,6 +224,10 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 Spread::of(&mine.iter().map(|r| f(r)).collect::<Vec<_>>())
             };
             let first: Vec<f64> = mine.iter().filter_map(|r| r.first_95).collect();
+            let ratios: Vec<f64> = (mine.iter())
+                .filter(|r| r.fine_tuned)
+                .filter_map(|r| ratio_to_scratch(r, runs))
+                .collect();
             RecipeSpread {
                 name: name.to_string(),
                 seeds: mine.len(),
@@ -208,6 +239,7 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 first_95: Spread::of(&first),
                 seeds_reaching_95: first.len(),
                 min_after_95: mine.iter().filter_map(|r| r.min_after_95).reduce(f64::min),
+                first_95_vs_scratch: Spread::of(&ratios),
             }
         })
         .collect()
@@ -240,28 +272,40 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             opt(r.min_after_95, " %"),
         );
     }
-    s += "\nAcross seeds: mean ± std (min).\n\n\
-          | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % |\n\
-          |---|---|---|---|---|---|---|---|---|\n";
-    let sp = |v: &Option<Spread>, digits: usize| {
+    s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
+          the latest first 95 %). For a fine-tuning recipe, its first 95 % over the run from \
+          scratch on the same arm and seed: median (per seed).\n\n\
+          | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % | first 95 % vs scratch |\n\
+          |---|---|---|---|---|---|---|---|---|---|\n";
+    let sp = |v: &Option<Spread>, digits: usize, lowest_is_worst: bool| {
         v.map_or("–".into(), |v| {
-            format!("{:.d$} ± {:.d$} ({:.d$})", v.mean, v.std, v.min, d = digits)
+            let worst = if lowest_is_worst { v.min } else { v.max };
+            format!("{:.d$} ± {:.d$} ({:.d$})", v.mean, v.std, worst, d = digits)
         })
     };
     for r in spreads {
+        let ratio = r.first_95_vs_scratch.map_or("–".into(), |v| {
+            let seeds: Vec<String> = (runs.iter())
+                .filter(|x| x.name == r.name)
+                .filter_map(|x| ratio_to_scratch(x, runs))
+                .map(|x| format!("{x:.2}"))
+                .collect();
+            format!("{:.2} ({})", v.median, seeds.join(", "))
+        });
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} ({}/{}) | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} ({}/{}) | {} | {} |\n",
             r.name,
             r.seeds,
-            sp(&r.selected_success, 1),
-            sp(&r.last_success, 1),
-            sp(&r.selected_steps, 1),
-            sp(&r.selected_peak_force, 1),
-            sp(&r.other_arm_success, 1),
-            sp(&r.first_95, 0),
+            sp(&r.selected_success, 1, true),
+            sp(&r.last_success, 1, true),
+            sp(&r.selected_steps, 1, false),
+            sp(&r.selected_peak_force, 1, false),
+            sp(&r.other_arm_success, 1, true),
+            sp(&r.first_95, 0, false),
             r.seeds_reaching_95,
             r.seeds,
             opt(r.min_after_95, " %"),
+            ratio,
         );
     }
     s
@@ -356,12 +400,56 @@ pub fn bands(runs: &[RunResult]) -> Vec<SeedBand> {
 mod tests {
     use super::*;
 
+    fn run(name: &str, seed: u64, fine_tuned: bool, first_95: Option<f64>) -> RunResult {
+        let figures = AgentFigures {
+            success_pct: 100.0,
+            success_ci_pct: (96.0, 100.0),
+            mean_steps: 50.0,
+            mean_peak_force: 10.0,
+            max_peak_force: 20.0,
+        };
+        RunResult {
+            name: name.into(),
+            seed,
+            robot: "panda".into(),
+            env_steps: 1000,
+            selected: figures.clone(),
+            last: figures.clone(),
+            other_arm: figures,
+            first_95,
+            min_after_95: None,
+            fine_tuned,
+            curve: TrainingCurve::default(),
+        }
+    }
+
+    /// Each fine-tuning seed is set against the scratch run of its own seed; a seed where
+    /// either run never reached 95 % gives no ratio.
+    #[test]
+    fn fine_tuning_is_compared_with_the_scratch_run_of_its_seed() {
+        let runs = [
+            run("panda", 0, false, Some(40_000.0)),
+            run("panda", 1, false, Some(50_000.0)),
+            run("panda", 2, false, None),
+            run("panda_from_ur5e", 0, true, Some(10_000.0)),
+            run("panda_from_ur5e", 1, true, Some(40_000.0)),
+            run("panda_from_ur5e", 2, true, Some(5_000.0)),
+        ];
+        let spreads = spreads(&runs);
+        assert!(spreads[0].first_95_vs_scratch.is_none());
+        let ratio = spreads[1].first_95_vs_scratch.unwrap();
+        assert_eq!((ratio.min, ratio.max, ratio.median), (0.25, 0.8, 0.525));
+        let md = markdown(&runs, &spreads, 100);
+        assert!(md.contains("| 0.53 (0.25, 0.80) |"), "{md}");
+    }
+
     #[test]
     fn spread_is_mean_population_std_and_range() {
         let s = Spread::of(&[90.0, 100.0, 95.0]).unwrap();
         assert!((s.mean - 95.0).abs() < 1e-12);
         assert!((s.std - (50.0f64 / 3.0).sqrt()).abs() < 1e-12);
-        assert_eq!((s.min, s.max), (90.0, 100.0));
+        assert_eq!((s.median, s.min, s.max), (95.0, 90.0, 100.0));
+        assert_eq!(Spread::of(&[4.0, 1.0, 3.0, 2.0]).unwrap().median, 2.5);
         assert_eq!(Spread::of(&[]), None);
     }
 }
