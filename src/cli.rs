@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -459,6 +459,12 @@ fn run_train(args: &TrainArgs) -> Result<()> {
 /// complete checkpoint set and stops); a second one ends the process at once, which leaves
 /// the set on disk consistent too (every file of it is replaced by a rename).
 fn stop_on_signals() -> Result<Arc<AtomicUsize>> {
+    Ok(signal_flags()?.0)
+}
+
+/// The signal number once SIGINT or SIGTERM came (0 before), and the flag that makes the
+/// next one end the process at once (128 + the signal). A first signal sets both.
+fn signal_flags() -> Result<(Arc<AtomicUsize>, Arc<AtomicBool>)> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     let which = Arc::new(AtomicUsize::new(0));
     let armed = Arc::new(AtomicBool::new(false));
@@ -468,7 +474,7 @@ fn stop_on_signals() -> Result<Arc<AtomicUsize>> {
         signal_hook::flag::register_usize(signal, Arc::clone(&which), signal as usize)?;
         signal_hook::flag::register(signal, Arc::clone(&armed))?;
     }
-    Ok(which)
+    Ok((which, armed))
 }
 
 /// An interrupted run says how to continue: this very command line with `--resume`.
@@ -748,9 +754,22 @@ fn train_seeds(a: &StudyArgs) -> Result<()> {
         args
     };
     let runs = seeds::plan(&recipes, &a.seeds, &args_for)?;
-    let stop = stop_on_signals()?;
+    let (stop, armed) = signal_flags()?;
     let exe = std::env::current_exe()?;
-    seeds::run_all(&runs, &dir, a.jobs, &exe, Some(&stop))?;
+    let trained = seeds::run_all(&runs, &dir, a.jobs, &exe, Some(&stop));
+    // Stopped: the report would be over unfinished runs; say how to go on instead.
+    let signal = stop.load(Ordering::SeqCst) as i32;
+    if signal != 0 {
+        return Err(pegrl::Error::StudyInterrupted {
+            signal,
+            signal_name: pegrl::error::signal_name(signal),
+            resume: std::env::args().collect::<Vec<_>>().join(" "),
+        }
+        .into());
+    }
+    trained?;
+    // Nothing is left to save: a signal during the report ends the process at once.
+    armed.store(true, Ordering::SeqCst);
     collect_seeds(&dir, a)
 }
 

@@ -57,8 +57,28 @@ pub enum Error {
         saved: String,
         resume: String,
     },
+    /// SIGINT or SIGTERM during `pegrl study --train`: every running training was stopped
+    /// with a complete set, and no report was written.
+    #[error(
+        "interrupted by {signal_name}: the running trainings saved complete checkpoint sets and \
+         no report was written; continue with: {resume}"
+    )]
+    StudyInterrupted {
+        signal: i32,
+        signal_name: &'static str,
+        resume: String,
+    },
     #[error("render: {0}")]
     Render(String),
+}
+
+/// The name of a stopping signal, for messages.
+pub fn signal_name(signal: i32) -> &'static str {
+    match signal {
+        2 => "SIGINT",
+        15 => "SIGTERM",
+        _ => "a signal",
+    }
 }
 
 impl Error {
@@ -73,7 +93,9 @@ impl Error {
     pub fn exit_code(&self) -> u8 {
         match self {
             Error::Diverged { .. } => 3,
-            Error::Interrupted { signal, .. } => (128 + signal.clamp(&1, &127)) as u8,
+            Error::Interrupted { signal, .. } | Error::StudyInterrupted { signal, .. } => {
+                (128 + signal.clamp(&1, &127)) as u8
+            }
             _ => 2,
         }
     }

@@ -129,6 +129,58 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// SIGTERM to the study: its running training stops with a complete set, the study exits
+/// 143 with one line that says how to go on, and writes no report over the unfinished run.
+#[test]
+fn a_stopped_study_writes_no_report_and_says_how_to_continue() {
+    let dir = tmp_dir("seeds-stop");
+    let sac = tiny_sac(&dir);
+    tiny_recipe(&dir, "arm", "ur5e", None, &sac);
+    let recipe = dir.join("arm.toml");
+    let text = std::fs::read_to_string(&recipe).unwrap();
+    std::fs::write(&recipe, text.replace("steps = 400", "steps = 1000000")).unwrap();
+    let (runs, out) = (dir.join("runs"), dir.join("results"));
+    let study = pegrl()
+        .args(["study", "--train", "--seeds", "5", "--episodes", "2"])
+        .arg("--recipes")
+        .arg(&recipe)
+        .arg("--checkpoints")
+        .arg(&runs)
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Past the training's first checkpoint (every 200 steps), stop the study.
+    let checkpoint = runs.join("seed5/arm.mpk");
+    let t0 = std::time::Instant::now();
+    while !checkpoint.exists() {
+        assert!(t0.elapsed().as_secs() < 120, "no checkpoint");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &study.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = study.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(143), "{err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("interrupted by SIGTERM") && last.contains("continue with: "),
+        "{err}"
+    );
+    assert!(
+        !out.join("seeds.md").exists(),
+        "a report over an unfinished run"
+    );
+    let log = std::fs::read_to_string(runs.join("seed5/arm.log")).unwrap();
+    assert!(log.contains("interrupted by SIGTERM at step"), "{log}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn collect_names_a_folder_without_runs() {
     let dir = tmp_dir("collect-empty");

@@ -32,7 +32,7 @@ use super::recipe::{Recipe, demo_episodes_error, demo_noise_error};
 use super::run_files::{RunFiles, SetState};
 use crate::durable::RunLock;
 use crate::env::{Environment, Outcome, Policy, Step};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, signal_name};
 use crate::sac::checkpoint::{CheckpointInfo, CheckpointMeta, read_meta};
 use crate::sac::{
     Backend, Batch, Deterministic, LoadOptions, ReplayBuffer, SacAgent, SacConfig, Transition,
@@ -1096,14 +1096,6 @@ fn check_finite_step(obs: &[f32], s: &crate::env::Step, step: u64) -> Result<()>
         Err(Error::Simulation(format!(
             "step {step}: the environment returned a non-finite observation or reward"
         )))
-    }
-}
-
-fn signal_name(signal: i32) -> &'static str {
-    match signal {
-        2 => "SIGINT",
-        15 => "SIGTERM",
-        _ => "a signal",
     }
 }
 
