@@ -196,7 +196,8 @@ pub struct RecipeSpread {
     /// Lowest evaluation after first reaching 95 %, over those seeds.
     pub min_after_95: Option<f64>,
     /// For a fine-tuning recipe: per seed, its first 95 % over that of the run from scratch on
-    /// the same arm and seed (the seeds where both reached it).
+    /// the same arm and seed (the seeds where both reached it), in seed order, and their spread.
+    pub first_95_vs_scratch_per_seed: Vec<f64>,
     pub first_95_vs_scratch: Option<Spread>,
 }
 
@@ -240,6 +241,7 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 seeds_reaching_95: first.len(),
                 min_after_95: mine.iter().filter_map(|r| r.min_after_95).reduce(f64::min),
                 first_95_vs_scratch: Spread::of(&ratios),
+                first_95_vs_scratch_per_seed: ratios,
             }
         })
         .collect()
@@ -285,9 +287,7 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
     };
     for r in spreads {
         let ratio = r.first_95_vs_scratch.map_or("–".into(), |v| {
-            let seeds: Vec<String> = (runs.iter())
-                .filter(|x| x.name == r.name)
-                .filter_map(|x| ratio_to_scratch(x, runs))
+            let seeds: Vec<String> = (r.first_95_vs_scratch_per_seed.iter())
                 .map(|x| format!("{x:.2}"))
                 .collect();
             format!("{:.2} ({})", v.median, seeds.join(", "))
