@@ -14,6 +14,7 @@ use pegrl::config::{RobotProfile, TaskConfig, project_root};
 use pegrl::env::Policy;
 use pegrl::sac::DeterministicAgent;
 use pegrl::sac::checkpoint::read_meta;
+use pegrl::sac::pool::with_learner_threads;
 use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::render::Shot;
 use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
@@ -120,6 +121,10 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Learner threads: 2 runs the two critics' products on both cores (one run alone on the
+    /// machine); 1 leaves the other core to a second run.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -317,6 +322,9 @@ pub struct BenchArgs {
     /// SAC configuration timed [default: configs/sac.toml, the shipped one].
     #[arg(long)]
     pub sac: Option<PathBuf>,
+    /// Learner threads, as `pegrl train --threads`.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 #[derive(Debug, Args)]
@@ -829,12 +837,12 @@ pub fn run(cli: Cli) -> Result<()> {
         pegrl::config::find_project_root()?;
     }
     match cli.command {
-        Command::Train(a) => run_train(&a),
+        Command::Train(a) => with_learner_threads(a.threads, || run_train(&a))?,
         Command::Eval(a) => run_eval(&a),
         Command::Study(a) => run_study(a),
         Command::Robustness(a) => run_robustness(&a),
-        Command::Bench(a) => bench_counts(&a)
-            .and_then(|()| {
+        Command::Bench(a) => with_learner_threads(a.threads, || {
+            bench_counts(&a).and_then(|()| {
                 bench::run_bench(
                     a.sac.as_deref(),
                     a.gradient_steps,
@@ -842,8 +850,9 @@ pub fn run(cli: Cli) -> Result<()> {
                     a.train_steps,
                 )
             })
-            .map(|_| ())
-            .map_err(Into::into),
+        })?
+        .map(|_| ())
+        .map_err(Into::into),
         Command::Trace(a) => run_trace(&a),
         Command::Render(a) => run_render(&a),
         Command::Pendulum(a) => {

@@ -2,7 +2,7 @@
 
 use burn::module::{AutodiffModule, Module, ModuleMapper, Param};
 use burn::tensor::{Tensor, TensorData};
-use pegrl::sac::networks::TwinCritic;
+use pegrl::sac::networks::{Actor, TwinCritic};
 use pegrl::sac::polyak::soft_update_inner;
 use pegrl::sac::{Backend, Batch, ReplayBuffer, SacAgent, SacConfig, Transition};
 use rand::rngs::StdRng;
@@ -382,4 +382,146 @@ fn layer_norm_update_reproduces_the_recorded_trajectory() {
         [2.246969150881341, 39.047801317529284],
     ];
     assert_follows(trajectory(cfg), recorded, recorded_weights, -0.0011997246);
+}
+
+fn averaging_config(tau: f32) -> SacConfig {
+    SacConfig {
+        policy_average_tau: tau,
+        ..small_config()
+    }
+}
+
+/// The averaged actor is `(1 − τ)·θ̄ + τ·θ` after each actor update, starts as the actor, and
+/// critic-only steps leave it alone.
+#[test]
+fn averaged_actor_follows_the_actor_with_its_tau() {
+    let tau = 0.25;
+    let mut agent =
+        SacAgent::<Backend>::new(averaging_config(tau), 5, 2, 3, &Default::default()).unwrap();
+    let flat = |m: &Actor<Inner>| -> Vec<f32> {
+        let mut v = Vec::new();
+        m.visit(&mut Flatten(&mut v));
+        v
+    };
+    let online = |a: &SacAgent<Backend>| flat(&a.actor().valid());
+    let average = |a: &SacAgent<Backend>| flat(a.average_actor().unwrap());
+    assert_eq!(average(&agent), online(&agent));
+    let b = random_batch(5, 2, 64, 4);
+    for _ in 0..3 {
+        let before = average(&agent);
+        agent.update(&b);
+        let now = online(&agent);
+        for ((avg, old), new) in average(&agent).iter().zip(&before).zip(&now) {
+            let want = (1.0 - tau) * old + tau * new;
+            assert!(
+                (avg - want).abs() <= 1e-6 * (1.0 + want.abs()),
+                "{avg} vs {want}"
+            );
+        }
+        assert_ne!(average(&agent), now, "the average lags the actor");
+    }
+    let before = average(&agent);
+    agent.update_critic(&b);
+    assert_eq!(average(&agent), before);
+}
+
+/// With an average, the deterministic policy is the average's mean; exploration is the online
+/// actor's; `act_online_mean` is the online actor's mean.
+#[test]
+fn deterministic_actions_come_from_the_average() {
+    let mut plain = SacAgent::<Backend>::new(small_config(), 5, 2, 3, &Default::default()).unwrap();
+    let mut averaged =
+        SacAgent::<Backend>::new(averaging_config(0.01), 5, 2, 3, &Default::default()).unwrap();
+    let b = random_batch(5, 2, 64, 4);
+    for _ in 0..5 {
+        plain.update(&b);
+        averaged.update(&b);
+    }
+    let obs = [0.1, -0.4, 0.3, 0.9, -0.2];
+    // Averaging changes no learning: the online actors are the same.
+    assert_eq!(plain.act(&obs, true), averaged.act_online_mean(&obs));
+    assert_ne!(averaged.act(&obs, true), averaged.act_online_mean(&obs));
+    plain.reseed(5);
+    averaged.reseed(5);
+    assert_eq!(plain.act(&obs, false), averaged.act(&obs, false));
+}
+
+/// Averaging changes what is evaluated, never what is learned: the shipped update's recorded
+/// trajectory still holds with it on.
+#[test]
+fn averaging_leaves_the_recorded_trajectory_unchanged() {
+    let cfg = SacConfig {
+        bc_weight: 0.4,
+        critic_layer_norm: true,
+        policy_average_tau: 0.005,
+        ..small_config()
+    };
+    let nan = f32::NAN;
+    let recorded: [[f32; 5]; 6] = [
+        [33.660244, -4.42251, 0.0, 1.0, 5.7479944],
+        [31.777643, -4.2683706, -0.004404656, 0.99970007, 5.682186],
+        [29.061441, -4.2780657, -0.008753006, 0.9994002, 5.5892124],
+        [32.60299, -4.31869, -0.013159075, 0.99910057, 5.6236587],
+        [29.51202, nan, nan, 0.998801, nan],
+        [30.79476, nan, nan, 0.998801, nan],
+    ];
+    let recorded_weights = [
+        [-2.1667577001207974, 16.940014187327854],
+        [2.0034002188476734, 39.06691472797165],
+        [2.246969150881341, 39.047801317529284],
+    ];
+    assert_follows(trajectory(cfg), recorded, recorded_weights, -0.0011997246);
+}
+
+/// A loaded agent that starts averaging (fine-tuning with `policy_average_tau` > 0) starts
+/// the average at its policy; turning averaging off drops it.
+#[test]
+fn averaging_switched_on_starts_at_the_loaded_policy() {
+    let mut agent = SacAgent::<Backend>::new(small_config(), 5, 2, 3, &Default::default()).unwrap();
+    agent.update(&random_batch(5, 2, 64, 4));
+    assert!(agent.average_actor().is_none());
+    agent.set_learning_config(averaging_config(0.01)).unwrap();
+    let obs = [0.3, 0.2, -0.1, 0.0, 0.5];
+    assert_eq!(agent.act(&obs, true), agent.act_online_mean(&obs));
+    agent.set_learning_config(small_config()).unwrap();
+    assert!(agent.average_actor().is_none());
+    let bad = SacConfig {
+        policy_average_tau: 1.5,
+        ..small_config()
+    };
+    let err = agent.set_learning_config(bad).unwrap_err().to_string();
+    assert!(err.contains("policy_average_tau"), "{err}");
+}
+
+/// Every float parameter of a module, in visiting order.
+struct Flatten<'a>(&'a mut Vec<f32>);
+
+impl<B: burn::tensor::backend::Backend> burn::module::ModuleVisitor<B> for Flatten<'_> {
+    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<B, D>>) {
+        self.0.extend(p.val().into_data().to_vec::<f32>().unwrap());
+    }
+}
+
+/// Two learner threads split the twin critics' products between them; each product is the
+/// same sgemm call on either thread, so the updates are bit for bit those of one thread.
+#[test]
+fn two_learner_threads_give_the_same_updates_bit_for_bit() {
+    let cfg = SacConfig {
+        bc_weight: 0.4,
+        critic_layer_norm: true,
+        critic_hidden: vec![64, 48], // blocks above the 32³ threshold that splits them
+        ..small_config()
+    };
+    let one = trajectory(cfg.clone());
+    let before = pegrl::sac::pool::helper_batches();
+    let two = pegrl::sac::pool::with_learner_threads(2, || trajectory(cfg)).unwrap();
+    assert!(
+        pegrl::sac::pool::helper_batches() > before,
+        "no product was split"
+    );
+    assert_eq!(format!("{one:?}"), format!("{two:?}"));
+    for threads in [0, 3] {
+        let err = pegrl::sac::pool::with_learner_threads(threads, || ()).unwrap_err();
+        assert!(err.to_string().contains(&format!("got {threads}")), "{err}");
+    }
 }

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use burn::module::{AutodiffModule, Module};
 use pegrl::Error;
-use pegrl::sac::checkpoint::{CheckpointInfo, read_meta, write_atomic};
+use pegrl::sac::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointInfo, read_meta, write_atomic};
 use pegrl::sac::{Backend, LoadOptions, SacAgent};
 
 use crate::sac_agent::{random_batch, small_config};
@@ -117,6 +117,34 @@ fn save_load_round_trips_bit_for_bit() {
         )
     };
     assert_eq!(q(&agent), q(&loaded));
+}
+
+/// The averaged actor is saved and loaded with the agent: the loaded deterministic policy is
+/// the same average, and it goes on averaging the same way.
+#[test]
+fn averaged_actor_round_trips_bit_for_bit() {
+    let dir = tmp_dir("average");
+    let path = dir.join("agent.mpk");
+    let cfg = pegrl::sac::SacConfig {
+        policy_average_tau: 0.05,
+        ..small_config()
+    };
+    let mut agent = SacAgent::<Backend>::new(cfg, 3, 2, 5, &Default::default()).unwrap();
+    let b = random_batch(3, 2, 64, 1);
+    for _ in 0..5 {
+        agent.update(&b);
+    }
+    agent.save(&path, &info()).unwrap();
+    let mut loaded = load(&path, &keep()).unwrap();
+    let obs = [0.2, -0.7, 0.4];
+    assert_ne!(agent.act(&obs, true), agent.act_online_mean(&obs));
+    assert_eq!(agent.act(&obs, true), loaded.act(&obs, true));
+    assert_eq!(agent.act_online_mean(&obs), loaded.act_online_mean(&obs));
+    agent.reseed(3);
+    loaded.reseed(3);
+    agent.update(&b);
+    loaded.update(&b);
+    assert_eq!(agent.act(&obs, true), loaded.act(&obs, true));
 }
 
 /// A critic with LayerNorm loads as one (the flag lives in the stored config, not the tensors).
@@ -239,7 +267,11 @@ fn wrong_version_or_shape_is_refused_before_loading() {
     let p = dir.join("v9.mpk");
     write_atomic(
         &p,
-        &patch(&bytes, "\"format_version\":2", "\"format_version\":9"),
+        &patch(
+            &bytes,
+            &format!("\"format_version\":{CHECKPOINT_FORMAT_VERSION}"),
+            "\"format_version\":9",
+        ),
     )
     .unwrap();
     assert_checkpoint_error(load(&p, &keep()), "version");

@@ -25,7 +25,7 @@ use super::losses::{
     actor_loss, bc_loss, critic_loss, entropy_coef_grad, entropy_coef_loss, soft_target,
 };
 use super::networks::{Actor, TwinCritic};
-use super::polyak::soft_update;
+use super::polyak::{soft_update, soft_update_inner};
 use crate::error::{Error, Result};
 
 /// Losses and statistics of one gradient step.
@@ -106,6 +106,8 @@ pub struct SacAgent<B: AutodiffBackend> {
     rng: StdRng,
     /// Inner-backend copy of the actor for `act`, rebuilt after each update.
     policy: Option<Actor<B::InnerBackend>>,
+    /// The averaged actor (`SacConfig::policy_average_tau` > 0): the deterministic policy.
+    pub(crate) average: Option<Actor<B::InnerBackend>>,
     noise_buf: Vec<f32>,
 }
 
@@ -152,6 +154,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
         // Parameters are created eagerly (no lazy init), so the target is an exact copy with
         // the same parameter ids (SB3 `critic_target.load_state_dict(critic.state_dict())`).
         let target = critic.valid();
+        let average = (config.policy_average_tau > 0.0).then(|| actor.valid());
         let log_alpha = config.ent_coef_init.ln();
         let actor_optim = Self::adam(&config);
         let critic_optim = Self::adam(&config);
@@ -168,6 +171,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
             device: device.clone(),
             rng: StdRng::seed_from_u64(seed ^ 0x5AC0_5AC0_5AC0_5AC0),
             policy: None,
+            average,
             noise_buf: Vec::new(),
             config,
         })
@@ -240,13 +244,25 @@ impl<B: AutodiffBackend> SacAgent<B> {
                 config.critic_layer_norm, self.config.critic_layer_norm
             )));
         }
+        let averaging = config.policy_average_tau > 0.0;
         if config.adam_eps != self.config.adam_eps {
             self.config = config;
             self.reset_optimizers();
         } else {
             self.config = config;
         }
+        // A fine-tune's average starts from the loaded policy (its own average if it had one).
+        match (averaging, self.average.is_some()) {
+            (true, false) => self.average = Some(self.actor.valid()),
+            (false, true) => self.average = None,
+            _ => {}
+        }
         Ok(())
+    }
+
+    /// The averaged actor, if the agent keeps one.
+    pub fn average_actor(&self) -> Option<&Actor<B::InnerBackend>> {
+        self.average.as_ref()
     }
 
     fn noise<BB: burn::tensor::backend::Backend>(
@@ -274,8 +290,20 @@ impl<B: AutodiffBackend> SacAgent<B> {
     }
 
     /// Action in [−1, 1]^n for one observation: `tanh(mean)` if `deterministic` (SB3
-    /// `predict(deterministic=True)`), else a sample of the squashed Gaussian.
+    /// `predict(deterministic=True)`), of the averaged actor when the agent keeps one; else a
+    /// sample of the online actor's squashed Gaussian.
     pub fn act(&mut self, obs: &[f32], deterministic: bool) -> Vec<f32> {
+        let averaged = deterministic && self.average.is_some();
+        self.act_with(obs, deterministic, averaged)
+    }
+
+    /// `tanh(mean)` of the online actor, even when the agent keeps an average (to compare
+    /// the two during training).
+    pub fn act_online_mean(&mut self, obs: &[f32]) -> Vec<f32> {
+        self.act_with(obs, true, false)
+    }
+
+    fn act_with(&mut self, obs: &[f32], deterministic: bool, averaged: bool) -> Vec<f32> {
         assert_eq!(obs.len(), self.obs_size, "observation size");
         let device = self.device.clone();
         let inner_device = device.clone();
@@ -289,7 +317,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
         } else {
             Some(self.noise::<B::InnerBackend>(1, &inner_device))
         };
-        let (mean, log_std) = self.policy().forward(x);
+        let (mean, log_std) = match self.average.as_ref().filter(|_| averaged) {
+            Some(average) => average.forward(x),
+            None => self.policy().forward(x),
+        };
         let action = match noise {
             None => mean.tanh(),
             Some(eps) => sample_squashed(mean, log_std.clamp(lo, hi), eps).0,
@@ -440,7 +471,19 @@ impl<B: AutodiffBackend> SacAgent<B> {
         self.actor
             .replace_with(|actor| optim.step(lr, actor, grads));
         self.policy = None;
+        self.update_average();
         loss_value
+    }
+
+    /// `θ̄ ← (1 − τ)·θ̄ + τ·θ` for the averaged actor, if there is one.
+    fn update_average(&mut self) {
+        let Some(average) = self.average.take() else {
+            return;
+        };
+        let tau = self.config.policy_average_tau;
+        let (average, missing) = soft_update_inner(average, self.policy(), tau);
+        debug_assert_eq!(missing, 0, "averaged and online actor parameter ids differ");
+        self.average = Some(average);
     }
 
     /// Q-filtered behaviour cloning (Nair et al. 2018): clone a demonstration only where the

@@ -9,7 +9,7 @@
 //! half-written checkpoint and a damaged one is never loaded.
 //!
 //! Loading reads the bytes once, decodes only the metadata first and validates format version,
-//! checksum (version 2: the trailer and nothing after it; version 1: nothing after the record)
+//! checksum (version 2 on: the trailer and nothing after it; version 1: nothing after the record)
 //! and sizes *before* the tensors are loaded (Burn accepts a record of other layer sizes
 //! silently), then decodes the full record, checks every tensor shape against a
 //! freshly built model and every parameter for NaN and infinities (naming the first bad one).
@@ -30,13 +30,14 @@ use serde::{Deserialize, Serialize};
 use super::adam::FusedAdam;
 use super::agent::{SacAgent, ScalarAdam};
 use super::config::SacConfig;
-use super::networks::{Actor, TwinCritic, lift_critic};
+use super::networks::{Actor, TwinCritic, lift_actor, lift_critic};
 use crate::durable;
 use crate::error::{Error, Result};
 
 /// Version of the checkpoint layout; bump when [`SacRecord`] or [`CheckpointMeta`] change.
 /// 2: a SHA-256 trailer after the record, and [`Companions`] in the metadata.
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
+/// 3: the averaged actor (`SacRecord::actor_average`, optional).
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 3;
 /// The oldest layout this build still reads (no trailer, no companions).
 pub const OLDEST_READABLE_VERSION: u32 = 1;
 
@@ -149,6 +150,9 @@ pub struct SacRecord<B: AutodiffBackend> {
     /// [`CheckpointMeta`] as JSON; first field so it can be read alone.
     pub meta: String,
     pub actor: <Actor<B> as Module<B>>::Record,
+    /// The averaged actor, lifted like the targets; absent when the run keeps none, and in
+    /// files written before it existed.
+    pub actor_average: Option<<Actor<B> as Module<B>>::Record>,
     pub critic: <TwinCritic<B> as Module<B>>::Record,
     /// Target critics, lifted to the autodiff backend for storage (same ids).
     pub target: <TwinCritic<B> as Module<B>>::Record,
@@ -251,6 +255,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
         }
         let named = |prefix: &str, found: Option<String>| found.map(|p| format!("{prefix}.{p}"));
         named("actor", first_non_finite(&*self.actor))
+            .or_else(|| {
+                let average = self.average.as_ref()?;
+                named("actor_average", first_non_finite(average))
+            })
             .or_else(|| named("critic", first_non_finite(&*self.critic)))
             .or_else(|| named("target", first_non_finite(&*self.target)))
     }
@@ -275,6 +283,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let record = SacRecord::<B> {
             meta: meta_json,
             actor: self.actor.clone().into_record(),
+            actor_average: (self.average.clone()).map(|a| lift_actor::<B>(a).into_record()),
             critic: self.critic.clone().into_record(),
             target: lift_critic::<B>(self.target.clone()).into_record(),
             log_alpha: self.log_alpha,
@@ -359,9 +368,11 @@ impl<B: AutodiffBackend> SacAgent<B> {
             .load(record_bytes, device)
             .map_err(|e| ckpt_err(path, format!("corrupt or truncated file: {e}")))?;
         let actor = self.actor.clone().load_record(record.actor);
+        let average = (record.actor_average).map(|r| self.actor.clone().load_record(r));
         let critic = self.critic.clone().load_record(record.critic);
         let target = self.critic.clone().load_record(record.target);
         if shapes(&actor) != actor_shapes
+            || average.as_ref().is_some_and(|a| shapes(a) != actor_shapes)
             || shapes(&critic) != critic_shapes
             || shapes(&target) != critic_shapes
         {
@@ -373,6 +384,12 @@ impl<B: AutodiffBackend> SacAgent<B> {
         if !record.log_alpha.is_finite() {
             return Err(ckpt_err(path, "stored log_alpha is not finite"));
         }
+        // Stored or not, the average must share the loaded actor's parameter ids; a run that
+        // averages but saved none (not written by this build) starts it from the actor.
+        self.average = match average {
+            Some(a) => Some(a.valid()),
+            None => (self.config.policy_average_tau > 0.0).then(|| actor.valid()),
+        };
         self.actor = Slot::new(actor);
         self.critic = Slot::new(critic);
         self.target = Slot::new(target.valid());

@@ -56,6 +56,11 @@ pub struct SacConfig {
     /// Share of each minibatch drawn from the demonstrations (kept apart, never overwritten),
     /// when a run has them.
     pub demo_fraction: f32,
+    /// Polyak coefficient of the averaged actor (weight averaging of the policy, Nikishin et
+    /// al. 2018): `θ̄ ← (1 − τ)·θ̄ + τ·θ` after each actor update. When positive, the
+    /// deterministic policy (evaluation, validation, the saved agent's behaviour) is the
+    /// averaged actor; exploration and learning still use the online one. 0 = off.
+    pub policy_average_tau: f32,
 }
 
 impl Default for SacConfig {
@@ -80,6 +85,7 @@ impl Default for SacConfig {
             adam_eps: 1e-8,
             bc_weight: 0.0,
             demo_fraction: 0.25,
+            policy_average_tau: 0.0,
         }
     }
 }
@@ -177,6 +183,12 @@ impl SacConfig {
             return Err(format!(
                 "batch_size {} exceeds buffer_size {}",
                 self.batch_size, self.buffer_size
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.policy_average_tau) {
+            return Err(format!(
+                "policy_average_tau must lie in [0, 1], got {}",
+                self.policy_average_tau
             ));
         }
         if !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {

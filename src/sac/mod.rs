@@ -14,10 +14,11 @@ pub mod networks;
 pub mod normed_relu;
 pub mod policy;
 pub mod polyak;
+pub mod pool;
 
 pub use agent::{SacAgent, UpdateStats};
 pub use buffer::{Batch, ReplayBuffer, Transition};
 pub use checkpoint::{CheckpointMeta, LoadOptions};
 pub use config::SacConfig;
 pub use networks::Backend;
-pub use policy::{Deterministic, DeterministicAgent};
+pub use policy::{Deterministic, DeterministicAgent, OnlineMean};

@@ -226,27 +226,47 @@ impl<B: BackendTrait> TwinCritic<B> {
     }
 }
 
+/// An inner-backend parameter on the autodiff backend, same id.
+fn lift_param<B: AutodiffBackend, const D: usize>(
+    p: Param<Tensor<B::InnerBackend, D>>,
+) -> Param<Tensor<B, D>> {
+    let id = p.id;
+    Param::initialized(id, Tensor::from_inner(p.val()).require_grad())
+}
+
+fn lift_dense<B: AutodiffBackend>(d: Dense<B::InnerBackend>) -> Dense<B> {
+    Dense {
+        weight: lift_param::<B, 2>(d.weight),
+        bias: lift_param::<B, 1>(d.bias),
+    }
+}
+
+fn lift_twin_dense<B: AutodiffBackend>(d: TwinDense<B::InnerBackend>) -> TwinDense<B> {
+    TwinDense {
+        weight: lift_param::<B, 3>(d.weight),
+        bias: lift_param::<B, 3>(d.bias),
+    }
+}
+
 /// Lift an inner-backend critic onto the autodiff backend, keeping parameter ids (used to save
 /// the target critics, which live on the inner backend, in the same record type).
 pub fn lift_critic<B: AutodiffBackend>(inner: TwinCritic<B::InnerBackend>) -> TwinCritic<B> {
-    fn lift<B: AutodiffBackend, const D: usize>(
-        p: Param<Tensor<B::InnerBackend, D>>,
-    ) -> Param<Tensor<B, D>> {
-        let id = p.id;
-        Param::initialized(id, Tensor::from_inner(p.val()).require_grad())
-    }
-    fn lift_dense<B: AutodiffBackend>(d: TwinDense<B::InnerBackend>) -> TwinDense<B> {
-        TwinDense {
-            weight: lift::<B, 3>(d.weight),
-            bias: lift::<B, 3>(d.bias),
-        }
-    }
     TwinCritic {
-        obs_in: lift_dense::<B>(inner.obs_in),
-        act_in: lift::<B, 3>(inner.act_in),
-        hidden: inner.hidden.into_iter().map(lift_dense::<B>).collect(),
-        out: lift_dense::<B>(inner.out),
+        obs_in: lift_twin_dense::<B>(inner.obs_in),
+        act_in: lift_param::<B, 3>(inner.act_in),
+        hidden: inner.hidden.into_iter().map(lift_twin_dense::<B>).collect(),
+        out: lift_twin_dense::<B>(inner.out),
         layer_norm: inner.layer_norm,
+    }
+}
+
+/// Lift an inner-backend actor onto the autodiff backend, keeping parameter ids (used to save
+/// the averaged actor in the actor's record type).
+pub fn lift_actor<B: AutodiffBackend>(inner: Actor<B::InnerBackend>) -> Actor<B> {
+    Actor {
+        hidden: inner.hidden.into_iter().map(lift_dense::<B>).collect(),
+        mean: lift_dense::<B>(inner.mean),
+        log_std: lift_dense::<B>(inner.log_std),
     }
 }
 

@@ -24,3 +24,13 @@ impl<B: AutodiffBackend> Policy for DeterministicAgent<B> {
         Deterministic(&mut self.0).act(obs)
     }
 }
+
+/// The online actor's deterministic policy, even when the agent's own deterministic policy is
+/// its averaged actor (training logs both).
+pub struct OnlineMean<'a, B: AutodiffBackend>(pub &'a mut SacAgent<B>);
+
+impl<B: AutodiffBackend> Policy for OnlineMean<'_, B> {
+    fn act(&mut self, obs: &[f32]) -> Vec<f32> {
+        self.0.act_online_mean(obs)
+    }
+}

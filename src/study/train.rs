@@ -35,8 +35,8 @@ use crate::env::{Environment, Outcome, Policy, Step};
 use crate::error::{Error, Result, signal_name};
 use crate::sac::checkpoint::{CheckpointInfo, CheckpointMeta, read_meta};
 use crate::sac::{
-    Backend, Batch, Deterministic, LoadOptions, ReplayBuffer, SacAgent, SacConfig, Transition,
-    UpdateStats,
+    Backend, Batch, Deterministic, LoadOptions, OnlineMean, ReplayBuffer, SacAgent, SacConfig,
+    Transition, UpdateStats,
 };
 
 /// Transitions reserved per demonstration episode (the arms' episodes end by 200).
@@ -900,6 +900,25 @@ impl<'a> Run<'a> {
         let report = report?;
         log_eval(self.log.as_mut(), "eval", step, self.episodes, &report, sps)?;
         self.evaluations.push((step, report));
+        if self.agent.average_actor().is_some() {
+            // The policy the averaged one smooths, on the same starts ("eval_online" rows).
+            let online = evaluate(
+                &mut env,
+                &mut OnlineMean(&mut self.agent),
+                opts.eval_episodes,
+            );
+            if opts.stop_signal().is_some() {
+                return Ok(());
+            }
+            log_eval(
+                self.log.as_mut(),
+                "eval_online",
+                step,
+                self.episodes,
+                &online?,
+                sps,
+            )?;
+        }
         self.validate_and_keep_best(&mut env, step, sps)
     }
 
