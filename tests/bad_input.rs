@@ -285,6 +285,14 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             names: "--keep-optimizer".into(),
         },
         Case {
+            args: train(&["--threads", "3"], &out("a.mpk")),
+            names: "--threads must be 1 or 2, got 3".into(),
+        },
+        Case {
+            args: strings(&["bench", "--threads", "0"]),
+            names: "--threads must be 1 or 2, got 0".into(),
+        },
+        Case {
             args: train(&["--eval-episodes", "0"], &out("a.mpk")),
             names: "eval_episodes 0".into(),
         },
