@@ -495,10 +495,7 @@ fn with_resume_command(err: pegrl::Error) -> pegrl::Error {
             saved,
             resume,
         } if !resume.is_empty() && saved.contains("complete") => {
-            let mut words: Vec<String> = std::env::args().collect();
-            if !words.iter().any(|w| w == "--resume") {
-                words.push("--resume".into());
-            }
+            let words = resume_words(std::env::args().collect());
             let quoted: Vec<String> = words.iter().map(|w| shell_word(w)).collect();
             pegrl::Error::Interrupted {
                 signal,
@@ -510,6 +507,27 @@ fn with_resume_command(err: pegrl::Error) -> pegrl::Error {
         }
         other => other,
     }
+}
+
+/// The command line that continues a run: the same words with `--resume`, without `--init`
+/// and `--keep-optimizer` (a resumed run continues its own weights and moments, and refuses them).
+fn resume_words(words: Vec<String>) -> Vec<String> {
+    let mut out = Vec::with_capacity(words.len() + 1);
+    let mut words = words.into_iter();
+    while let Some(w) = words.next() {
+        match w.as_str() {
+            "--init" => {
+                words.next();
+            }
+            "--keep-optimizer" => {}
+            _ if w.starts_with("--init=") => {}
+            _ => out.push(w),
+        }
+    }
+    if !out.iter().any(|w| w == "--resume") {
+        out.push("--resume".into());
+    }
+    out
 }
 
 fn shell_word(w: &str) -> String {

@@ -358,3 +358,44 @@ fn a_set_cut_between_its_renames_restores_the_buffer_its_checkpoint_names() {
         );
     }
 }
+
+/// A fine-tune stopped by SIGINT prints a command that continues it: without `--init` and
+/// `--keep-optimizer`, which a resumed run refuses; run word for word, it does continue.
+#[test]
+fn a_stopped_fine_tune_prints_a_resume_command_that_runs() {
+    let dir = tmp_dir("ft-resume");
+    let config = tiny_sac(&dir);
+    let init = dir.join("init.mpk");
+    let o = pegrl()
+        .args(tiny_train_args(&init, &config, 300, 300))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.join("ft.mpk");
+    let mut args = tiny_train_args(&out, &config, 100_000, 200);
+    let init_arg = init.display().to_string();
+    args.extend(["--init".into(), init_arg.clone(), "--keep-optimizer".into()]);
+    let run = spawn(&args);
+    let t0 = Instant::now();
+    while !out.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    signal(&run, "-INT");
+    let done = run.wait_with_output().unwrap();
+    let err = stderr(&done);
+    assert_eq!(done.status.code(), Some(130), "{err}");
+    let step = assert_consistent(&out);
+    let resume = err.split("continue with: ").nth(1).unwrap();
+    assert!(
+        !resume.contains("--init") && !resume.contains("--keep-optimizer"),
+        "{resume}"
+    );
+    // The printed words (plain paths here, no quoting), with a nearer end.
+    let mut words: Vec<String> = resume.split(' ').skip(1).map(String::from).collect();
+    let at = words.iter().position(|w| w == "--steps").unwrap();
+    words[at + 1] = (step + 100).to_string();
+    let o = pegrl().args(&words).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(assert_consistent(&out), step + 100);
+}
