@@ -525,3 +525,37 @@ fn two_learner_threads_give_the_same_updates_bit_for_bit() {
         assert!(err.to_string().contains(&format!("got {threads}")), "{err}");
     }
 }
+
+/// The anchor term holds the online actor near its average: after the same updates from the
+/// same seed, the anchored actor's mean actions are closer to the average's than without it.
+/// Without an average to pull toward, the config is refused.
+#[test]
+fn the_anchor_keeps_the_actor_near_its_average() {
+    let b = random_batch(5, 2, 64, 4);
+    let distance = |anchor: f32| {
+        let cfg = SacConfig {
+            policy_average_tau: 1e-4,
+            policy_anchor_weight: anchor,
+            ..small_config()
+        };
+        let mut agent = SacAgent::<Backend>::new(cfg, 5, 2, 3, &Default::default()).unwrap();
+        for _ in 0..200 {
+            agent.update(&b);
+        }
+        (0..20)
+            .map(|i| {
+                let obs = &b.obs[i * 5..(i + 1) * 5];
+                let (a, m) = (agent.act(obs, true), agent.act_online_mean(obs));
+                a.iter().zip(&m).map(|(x, y)| (x - y).powi(2)).sum::<f32>()
+            })
+            .sum::<f32>()
+    };
+    let (free, anchored) = (distance(0.0), distance(5.0));
+    assert!(anchored < 0.5 * free, "anchored {anchored} vs free {free}");
+    let orphan = SacConfig {
+        policy_anchor_weight: 1.0,
+        ..small_config()
+    };
+    let err = orphan.validate().unwrap_err().to_string();
+    assert!(err.contains("policy_anchor_weight = 1"), "{err}");
+}

@@ -86,6 +86,8 @@ struct PolicySample<B: AutodiffBackend> {
     actions: Tensor<B, 2>,
     log_prob: Tensor<B, 2>,
     deterministic: Option<Tensor<B, 2>>,
+    /// `tanh(mean)` on every row, graph kept, when the anchor term is on.
+    anchored: Option<Tensor<B, 2>>,
     mean_log_prob: f32,
 }
 
@@ -403,6 +405,8 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let (mean, log_std) = self.actor.forward(step.obs.clone());
         let deterministic =
             (step.demo_rows.as_ref()).map(|rows| mean.clone().select(0, rows.clone()).tanh());
+        let anchored = (self.config.policy_anchor_weight > 0.0 && self.average.is_some())
+            .then(|| mean.clone().tanh());
         let (actions, log_prob) =
             sample_squashed(mean, log_std.clamp(lo, hi), step.noise_pi.clone());
         let mean_log_prob = log_prob.clone().inner().mean().into_scalar().elem::<f32>();
@@ -410,6 +414,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
             actions,
             log_prob,
             deterministic,
+            anchored,
             mean_log_prob,
         }
     }
@@ -462,6 +467,9 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let frozen = self.critic.clone().no_grad();
         let min_q_pi = frozen.min_q(step.obs.clone(), policy.actions);
         let mut loss = actor_loss(policy.log_prob, min_q_pi.clone(), alpha);
+        if let Some(online) = policy.anchored {
+            loss = loss + self.anchor_term(&step.obs, online, &min_q_pi);
+        }
         if let (Some(pi), Some(rows)) = (policy.deterministic, step.demo_rows) {
             loss = loss + self.cloning_term(&frozen, step.obs, step.actions, pi, min_q_pi, rows);
         }
@@ -484,6 +492,30 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let (average, missing) = soft_update_inner(average, self.policy(), tau);
         debug_assert_eq!(missing, 0, "averaged and online actor parameter ids differ");
         self.average = Some(average);
+    }
+
+    /// The proximal term toward the averaged actor: the squared distance of the online and
+    /// averaged mean actions on every batch state, weighted like the cloning term.
+    fn anchor_term(
+        &self,
+        obs: &Tensor<B, 2>,
+        online: Tensor<B, 2>,
+        min_q_pi: &Tensor<B, 2>,
+    ) -> Tensor<B, 1> {
+        let Some(average) = self.average.as_ref() else {
+            return Tensor::zeros([1], &self.device);
+        };
+        let anchor = Tensor::from_inner(average.forward(obs.clone().inner()).0.tanh());
+        let every_row = Tensor::ones([online.dims()[0], 1], &self.device);
+        let scale: f32 = min_q_pi
+            .clone()
+            .inner()
+            .abs()
+            .mean()
+            .into_scalar()
+            .elem::<f32>();
+        bc_loss(online, anchor, every_row)
+            .mul_scalar(self.config.policy_anchor_weight * scale.max(1e-3))
     }
 
     /// Q-filtered behaviour cloning (Nair et al. 2018): clone a demonstration only where the

@@ -61,6 +61,11 @@ pub struct SacConfig {
     /// deterministic policy (evaluation, validation, the saved agent's behaviour) is the
     /// averaged actor; exploration and learning still use the online one. 0 = off.
     pub policy_average_tau: f32,
+    /// Weight of a proximal term that pulls the online actor's mean action toward the averaged
+    /// actor's on every batch state, relative to the batch's mean |Q| (as `bc_weight`); it
+    /// needs `policy_average_tau` > 0. In a fine-tune the average starts at the loaded policy,
+    /// so the term first holds the actor near what it brought. 0 = off.
+    pub policy_anchor_weight: f32,
 }
 
 impl Default for SacConfig {
@@ -86,6 +91,7 @@ impl Default for SacConfig {
             bc_weight: 0.0,
             demo_fraction: 0.25,
             policy_average_tau: 0.0,
+            policy_anchor_weight: 0.0,
         }
     }
 }
@@ -189,6 +195,18 @@ impl SacConfig {
             return Err(format!(
                 "policy_average_tau must lie in [0, 1], got {}",
                 self.policy_average_tau
+            ));
+        }
+        if !(self.policy_anchor_weight.is_finite() && self.policy_anchor_weight >= 0.0) {
+            return Err(format!(
+                "policy_anchor_weight must be ≥ 0, got {}",
+                self.policy_anchor_weight
+            ));
+        }
+        if self.policy_anchor_weight > 0.0 && self.policy_average_tau == 0.0 {
+            return Err(format!(
+                "policy_anchor_weight = {} needs an averaged actor to pull toward (policy_average_tau > 0)",
+                self.policy_anchor_weight
             ));
         }
         if !(0.0..=1.0).contains(&self.tau) || !(0.0..=1.0).contains(&self.gamma) {
