@@ -358,15 +358,8 @@ fn update_reproduces_the_recorded_trajectory() {
     assert_follows(trajectory(cfg), recorded, recorded_weights, -0.0011997247);
 }
 
-/// The same with LayerNorm in the critics, as shipped (recorded at commit accbf7f, before the
-/// fused layer took the bias and the first layer's two matmuls in).
-#[test]
-fn layer_norm_update_reproduces_the_recorded_trajectory() {
-    let cfg = SacConfig {
-        bc_weight: 0.4,
-        critic_layer_norm: true,
-        ..small_config()
-    };
+/// The LayerNorm trajectory recorded at commit accbf7f (losses, weights, log α), checked.
+fn assert_follows_layer_norm_recording(seen: (Vec<[f32; 5]>, [[f64; 2]; 3], f32)) {
     let nan = f32::NAN;
     let recorded: [[f32; 5]; 6] = [
         [33.660244, -4.42251, 0.0, 1.0, 5.7479944],
@@ -381,7 +374,19 @@ fn layer_norm_update_reproduces_the_recorded_trajectory() {
         [2.0034002188476734, 39.06691472797165],
         [2.246969150881341, 39.047801317529284],
     ];
-    assert_follows(trajectory(cfg), recorded, recorded_weights, -0.0011997246);
+    assert_follows(seen, recorded, recorded_weights, -0.0011997246);
+}
+
+/// The same with LayerNorm in the critics, as shipped (recorded at commit accbf7f, before the
+/// fused layer took the bias and the first layer's two matmuls in).
+#[test]
+fn layer_norm_update_reproduces_the_recorded_trajectory() {
+    let cfg = SacConfig {
+        bc_weight: 0.4,
+        critic_layer_norm: true,
+        ..small_config()
+    };
+    assert_follows_layer_norm_recording(trajectory(cfg));
 }
 
 fn averaging_config(tau: f32) -> SacConfig {
@@ -456,21 +461,7 @@ fn averaging_leaves_the_recorded_trajectory_unchanged() {
         policy_average_tau: 0.005,
         ..small_config()
     };
-    let nan = f32::NAN;
-    let recorded: [[f32; 5]; 6] = [
-        [33.660244, -4.42251, 0.0, 1.0, 5.7479944],
-        [31.777643, -4.2683706, -0.004404656, 0.99970007, 5.682186],
-        [29.061441, -4.2780657, -0.008753006, 0.9994002, 5.5892124],
-        [32.60299, -4.31869, -0.013159075, 0.99910057, 5.6236587],
-        [29.51202, nan, nan, 0.998801, nan],
-        [30.79476, nan, nan, 0.998801, nan],
-    ];
-    let recorded_weights = [
-        [-2.1667577001207974, 16.940014187327854],
-        [2.0034002188476734, 39.06691472797165],
-        [2.246969150881341, 39.047801317529284],
-    ];
-    assert_follows(trajectory(cfg), recorded, recorded_weights, -0.0011997246);
+    assert_follows_layer_norm_recording(trajectory(cfg));
 }
 
 /// A loaded agent that starts averaging (fine-tuning with `policy_average_tau` > 0) starts

@@ -115,9 +115,7 @@ impl SpinHelper {
     /// uninstalled may still be waiting for its batches.
     fn stop(&self) {
         let state = &self.shared.state;
-        while state.compare_exchange(IDLE, STOP, SeqCst, SeqCst).is_err() {
-            std::hint::spin_loop();
-        }
+        spin_until(|| state.compare_exchange(IDLE, STOP, SeqCst, SeqCst).is_ok());
         let handle = self.thread.lock().ok().and_then(|mut t| t.take());
         if let Some(handle) = handle {
             handle.thread().unpark();
@@ -161,16 +159,32 @@ impl BatchRunner for SpinHelper {
         }
         s.state.store(READY, SeqCst);
         self.unpark_helper();
-        (0..mid).for_each(block);
-        while s.state.load(SeqCst) != DONE {
-            std::hint::spin_loop();
-        }
+        // Even if this half panics, the helper must be done with the closure and the output
+        // before this frame unwinds.
+        let own = catch_unwind(AssertUnwindSafe(|| (0..mid).for_each(block)));
+        spin_until(|| s.state.load(SeqCst) == DONE);
         s.state.store(IDLE, SeqCst);
+        if let Err(panic) = own {
+            std::panic::resume_unwind(panic);
+        }
         // Its batches were not all written: the product cannot be used.
         assert!(
             !s.panicked.load(SeqCst),
             "the learner helper thread panicked"
         );
+    }
+}
+
+/// Spin until `done()`, yielding now and then so a descheduled helper gets the core.
+fn spin_until(done: impl Fn() -> bool) {
+    let mut spins = 0u32;
+    while !done() {
+        spins = spins.wrapping_add(1);
+        if spins.is_multiple_of(4096) {
+            thread::yield_now();
+        } else {
+            std::hint::spin_loop();
+        }
     }
 }
 
@@ -200,7 +214,7 @@ fn helper_loop(s: &Shared) {
                     thread::park_timeout(Duration::from_millis(100));
                 }
                 s.parked.store(false, SeqCst);
-                idle_since = Instant::now();
+                // `idle_since` stays: with no job, straight back to sleep.
             }
             _ => std::hint::spin_loop(),
         }
