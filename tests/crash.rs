@@ -96,6 +96,16 @@ fn assert_log_never_repeats(log: &Path) {
     );
     let cols = text.lines().next().unwrap().split(',').count();
     assert!(text.lines().all(|l| l.split(',').count() == cols));
+    // Episodes are numbered on across resumes, demonstrations first.
+    let episodes: Vec<u64> = text
+        .lines()
+        .filter(|l| l.starts_with("episode,") || l.starts_with("demo,"))
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        episodes.windows(2).all(|w| w[0] < w[1]),
+        "episode numbers not increasing: {episodes:?}"
+    );
 }
 
 #[test]

@@ -248,6 +248,12 @@ impl CsvLog {
         Ok(log)
     }
 
+    /// The episode count the log has reached (its largest `episode` entry), where a resumed
+    /// run goes on counting; 0 for an empty or unreadable log.
+    fn episodes_so_far(&self) -> u64 {
+        std::fs::read_to_string(&self.path).map_or(0, |text| last_episode(&text))
+    }
+
     fn line(&mut self, s: &str) -> Result<()> {
         self.bytes += s.len() as u64 + 1;
         writeln!(self.file, "{s}")
@@ -626,6 +632,11 @@ impl<'a> Run<'a> {
             Some(f) if opts.resume && f.best_json.is_file() => Some(read_best(&f.best_json)?),
             _ => None,
         };
+        // A resumed run numbers its episodes on from the log's, demonstrations included.
+        let episodes = match &log {
+            Some(log) if opts.resume => log.episodes_so_far(),
+            _ => 0,
+        };
         Ok(Self {
             demo_rows: (cfg.demo_fraction * cfg.batch_size as f32).round() as usize,
             run_steps: opts.steps.saturating_sub(start_step),
@@ -650,7 +661,7 @@ impl<'a> Run<'a> {
             recent: VecDeque::new(),
             evaluations: Vec::new(),
             eval_due: false,
-            episodes: 0,
+            episodes,
             best,
             set_state,
         })
@@ -1064,6 +1075,15 @@ impl<'a> Run<'a> {
     }
 }
 
+/// The largest value of the `episode` column (the third) over a log's rows.
+fn last_episode(text: &str) -> u64 {
+    text.lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(2)?.parse::<u64>().ok())
+        .max()
+        .unwrap_or(0)
+}
+
 /// Whether the log's last row is an evaluation or validation at `step`.
 fn log_ends_at(log: &Path, step: u64) -> bool {
     let Ok(text) = std::fs::read_to_string(log) else {
@@ -1222,6 +1242,15 @@ fn log_eval(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_resumed_log_counts_on_from_its_largest_episode() {
+        let log = format!(
+            "{CSV_HEADER}\ndemo,100,1,96.1,100,1,success,,,,,,,\nepisode,300,2,-5.0,200,0,timeout,1,2,0.5,90.0,,,\neval,400,2,,,,,,,,88.0,50.00,120.00,10.0\n"
+        );
+        assert_eq!(last_episode(&log), 2);
+        assert_eq!(last_episode(CSV_HEADER), 0);
+    }
 
     #[test]
     fn task_differences_name_the_first_key() {
