@@ -14,7 +14,7 @@ use pegrl::config::{RobotProfile, TaskConfig, project_root};
 use pegrl::env::Policy;
 use pegrl::sac::DeterministicAgent;
 use pegrl::sac::checkpoint::read_meta;
-use pegrl::sac::pool::with_learner_threads;
+use pegrl::sac::pool::{MAX_LEARNER_THREADS, with_learner_threads};
 use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::render::Shot;
 use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
@@ -284,6 +284,10 @@ pub struct StudyArgs {
     /// With --robustness: the variants [default: configs/robustness.toml].
     #[arg(long)]
     pub variants: Option<PathBuf>,
+    /// With --train: learner threads of every run, as `pegrl train --threads` (2 for one run
+    /// alone on two cores; --jobs × --threads must not exceed the cores).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 #[derive(Debug, Args)]
@@ -704,6 +708,12 @@ fn run_study(a: StudyArgs) -> Result<()> {
     if a.variants.is_some() && !a.robustness {
         bail!("--variants sets the variants of --robustness; it needs --robustness");
     }
+    if a.threads != 1 && !a.train {
+        bail!(
+            "--threads {} sets the learner threads of training runs; it needs --train",
+            a.threads
+        );
+    }
     if let Some(dir) = &a.collect {
         return collect_seeds(dir, &a);
     }
@@ -737,13 +747,14 @@ fn run_study(a: StudyArgs) -> Result<()> {
             project_root().join(format!("runs/study-seed{seed}"))
         }
     };
-    scenarios::run_study(&scenarios::StudyOptions {
+    let options = scenarios::StudyOptions {
         train,
         checkpoints,
         out: a.out,
         episodes: a.episodes,
         task: a.task,
-    })?;
+    };
+    with_learner_threads(a.threads, || scenarios::run_study(&options))??;
     Ok(())
 }
 
@@ -754,6 +765,22 @@ fn train_seeds(a: &StudyArgs) -> Result<()> {
     }
     if a.jobs == 0 {
         bail!("--jobs 0: at least one run must train at a time");
+    }
+    if a.threads == 0 || a.threads > MAX_LEARNER_THREADS {
+        bail!(
+            "--threads must be 1 or {MAX_LEARNER_THREADS}, got {}",
+            a.threads
+        );
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if a.jobs * a.threads > cores {
+        bail!(
+            "--jobs {} × --threads {} needs {} cores, this machine has {cores}: \
+             the learner threads would spin against each other",
+            a.jobs,
+            a.threads,
+            a.jobs * a.threads
+        );
     }
     let dir = a
         .checkpoints
@@ -776,6 +803,9 @@ fn train_seeds(a: &StudyArgs) -> Result<()> {
             if let Some(path) = path {
                 args.extend([flag.to_string(), path.display().to_string()]);
             }
+        }
+        if a.threads != 1 {
+            args.extend(["--threads".to_string(), a.threads.to_string()]);
         }
         args
     };

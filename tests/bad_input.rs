@@ -373,6 +373,31 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "--config sets the study's training runs; it needs --train",
         ),
         case(
+            &["study", "--threads", "2"],
+            "--threads 2 sets the learner threads of training runs; it needs --train",
+        ),
+        case(
+            &["study", "--train", "--seeds", "0", "--threads", "3"],
+            "--threads must be 1 or 2, got 3",
+        ),
+        case(
+            &[
+                "study",
+                "--train",
+                "--seeds",
+                "0",
+                "--jobs",
+                "64",
+                "--threads",
+                "2",
+            ],
+            "--jobs 64 × --threads 2 needs 128 cores",
+        ),
+        case(
+            &["study", "--train", "--threads", "0"],
+            "--threads must be 1 or 2, got 0",
+        ),
+        case(
             &["study", "--robustness"],
             "--robustness and --variants report on finished runs; they need --collect",
         ),

@@ -896,41 +896,46 @@ impl<'a> Run<'a> {
     /// episode (nothing is logged); the caller then writes the set and stops.
     fn periodic_eval(&mut self, env: &mut dyn Environment, step: u64, sps: f64) -> Result<()> {
         let opts = self.opts;
+        let episodes = opts.eval_episodes;
         let mut env = StopBetweenEpisodes {
             env,
             stop: opts.stop.as_deref(),
         };
-        let report = evaluate(
-            &mut env,
-            &mut Deterministic(&mut self.agent),
-            opts.eval_episodes,
-        );
-        if opts.stop_signal().is_some() {
+        let Some(report) = self.logged_eval("eval", step, sps, |agent| {
+            evaluate(&mut env, &mut Deterministic(agent), episodes)
+        })?
+        else {
             return Ok(());
-        }
-        let report = report?;
-        log_eval(self.log.as_mut(), "eval", step, self.episodes, &report, sps)?;
+        };
         self.evaluations.push((step, report));
+        // With an averaged actor, the policy it smooths on the same starts ("eval_online" rows).
         if self.agent.average_actor().is_some() {
-            // The policy the averaged one smooths, on the same starts ("eval_online" rows).
-            let online = evaluate(
-                &mut env,
-                &mut OnlineMean(&mut self.agent),
-                opts.eval_episodes,
-            );
-            if opts.stop_signal().is_some() {
+            let online = self.logged_eval("eval_online", step, sps, |agent| {
+                evaluate(&mut env, &mut OnlineMean(agent), episodes)
+            })?;
+            if online.is_none() {
                 return Ok(());
             }
-            log_eval(
-                self.log.as_mut(),
-                "eval_online",
-                step,
-                self.episodes,
-                &online?,
-                sps,
-            )?;
         }
         self.validate_and_keep_best(&mut env, step, sps)
+    }
+
+    /// Run one evaluation of the agent and log its report as a `kind` row; `None` when a stop
+    /// signal came during it (then nothing is logged).
+    fn logged_eval(
+        &mut self,
+        kind: &str,
+        step: u64,
+        sps: f64,
+        run: impl FnOnce(&mut SacAgent<Backend>) -> Result<EvalReport>,
+    ) -> Result<Option<EvalReport>> {
+        let report = run(&mut self.agent);
+        if self.opts.stop_signal().is_some() {
+            return Ok(None);
+        }
+        let report = report?;
+        log_eval(self.log.as_mut(), kind, step, self.episodes, &report, sps)?;
+        Ok(Some(report))
     }
 
     fn validate_and_keep_best(
@@ -939,24 +944,23 @@ impl<'a> Run<'a> {
         step: u64,
         sps: f64,
     ) -> Result<()> {
-        let Some(files) = self.files.as_ref().filter(|_| self.opts.keep_best) else {
-            return Ok(());
-        };
-        let v = validate(
-            env,
-            &mut Deterministic(&mut self.agent),
-            self.opts.eval_episodes,
-            VALIDATION_SEED,
-        );
-        if self.opts.stop_signal().is_some() {
+        if self.files.is_none() || !self.opts.keep_best {
             return Ok(());
         }
-        let v = v?;
-        log_eval(self.log.as_mut(), "valid", step, self.episodes, &v, sps)?;
+        let episodes = self.opts.eval_episodes;
+        let Some(v) = self.logged_eval("valid", step, sps, |agent| {
+            validate(env, &mut Deterministic(agent), episodes, VALIDATION_SEED)
+        })?
+        else {
+            return Ok(());
+        };
         if self.agent.non_finite().is_some() {
             return Ok(()); // the next checkpoint reports it; never keep it as the best
         }
         let info = self.info(step);
+        let Some(files) = self.files.as_ref() else {
+            return Ok(());
+        };
         keep_if_best(&mut self.best, &v, &self.agent, files, &info)
     }
 
