@@ -49,22 +49,41 @@ fn shipped_fine_tuned_policy_inserts_on_the_panda_faster_than_the_scripted_searc
     inserts_faster_than_the_script("panda", scenarios::FINETUNED_MODEL);
 }
 
-/// The asymmetry of the zero-shot scenarios (docs/results.md): the Panda's policy
-/// still inserts on the slower UR5e; the UR5e's inserts less often on the faster, stiffer
-/// Panda, and every episode it fails there ends in a collision, not a timeout.
+/// Gentle contact (docs/results.md): on the first twenty starts, each shipped agent's mean peak
+/// contact force is at most the spiral search's on its arm and the same starts.
 #[test]
-fn zero_shot_transfer_works_from_panda_to_ur5e_better_than_the_other_way() {
-    check("ur5e", scenarios::PANDA_MODEL, STARTS - 1);
+fn shipped_agents_press_no_harder_than_the_scripted_search() {
+    const GENTLE_STARTS: usize = 20;
     let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
-    let path = project_root()
-        .join("checkpoints")
-        .join(scenarios::UR5E_MODEL);
-    let on_panda = evaluate_model("panda", &path, STARTS, &task).unwrap();
-    assert!(
-        on_panda.successes < STARTS - 1 && on_panda.collisions == STARTS - on_panda.successes,
-        "UR5e model on the Panda: {:?}",
-        on_panda.outcomes
-    );
+    for (robot, model) in [
+        ("ur5e", scenarios::UR5E_MODEL),
+        ("panda", scenarios::PANDA_MODEL),
+        ("panda", scenarios::FINETUNED_MODEL),
+    ] {
+        let path = project_root().join("checkpoints").join(model);
+        let learned = evaluate_model(robot, &path, GENTLE_STARTS, &task).unwrap();
+        let script = evaluate_script(robot, ScriptParams::spiral(), GENTLE_STARTS, &task).unwrap();
+        eprintln!(
+            "{model} on {robot}: mean peak {:.1} N (scripted search {:.1} N)",
+            learned.mean_peak_force, script.mean_peak_force
+        );
+        assert!(
+            learned.mean_peak_force <= script.mean_peak_force,
+            "{model} on {robot}: mean peak {:.1} N, the scripted search's {:.1} N",
+            learned.mean_peak_force,
+            script.mean_peak_force
+        );
+    }
+}
+
+/// Zero-shot transfer both ways (docs/results.md): each arm's agent inserts on the other arm,
+/// which it never trained on, on at least nine of the first ten starts. The UR5e agent meets
+/// the faster, stiffer Panda because it learned to land gently (an agent that presses
+/// collides there).
+#[test]
+fn zero_shot_transfer_works_both_ways() {
+    check("ur5e", scenarios::PANDA_MODEL, STARTS - 1);
+    check("panda", scenarios::UR5E_MODEL, STARTS - 1);
 }
 
 /// A cell the shipped UR5e agent never trained in: the hole moved 10 cm within the
