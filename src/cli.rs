@@ -14,7 +14,7 @@ use pegrl::config::{RobotProfile, TaskConfig, project_root};
 use pegrl::env::Policy;
 use pegrl::sac::DeterministicAgent;
 use pegrl::sac::checkpoint::read_meta;
-use pegrl::sac::pool::{MAX_LEARNER_THREADS, with_learner_threads};
+use pegrl::sac::pool::{check_learner_threads, with_learner_threads};
 use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::render::Shot;
 use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
@@ -766,12 +766,7 @@ fn train_seeds(a: &StudyArgs) -> Result<()> {
     if a.jobs == 0 {
         bail!("--jobs 0: at least one run must train at a time");
     }
-    if a.threads == 0 || a.threads > MAX_LEARNER_THREADS {
-        bail!(
-            "--threads must be 1 or {MAX_LEARNER_THREADS}, got {}",
-            a.threads
-        );
-    }
+    check_learner_threads(a.threads)?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     if a.jobs * a.threads > cores {
         bail!(

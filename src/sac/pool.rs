@@ -23,13 +23,19 @@ use crate::error::{Error, Result};
 /// The largest `--threads` accepted: a twin critic has two batches to split.
 pub const MAX_LEARNER_THREADS: usize = 2;
 
-/// Run `f` with `threads` learner threads (1: everything on this thread).
-pub fn with_learner_threads<T>(threads: usize, f: impl FnOnce() -> T) -> Result<T> {
+/// A learner thread count is 1 or `MAX_LEARNER_THREADS`.
+pub fn check_learner_threads(threads: usize) -> Result<()> {
     if threads == 0 || threads > MAX_LEARNER_THREADS {
         return Err(Error::Invalid(format!(
             "--threads must be 1 or {MAX_LEARNER_THREADS}, got {threads}"
         )));
     }
+    Ok(())
+}
+
+/// Run `f` with `threads` learner threads (1: everything on this thread).
+pub fn with_learner_threads<T>(threads: usize, f: impl FnOnce() -> T) -> Result<T> {
+    check_learner_threads(threads)?;
     if threads == 1 {
         return Ok(f());
     }
