@@ -38,6 +38,19 @@ fn signal(child: &Child, name: &str) {
     assert!(ok.success());
 }
 
+/// Wait for the run's first checkpoint at `out`, then stop it with SIGINT; its stderr.
+fn interrupt_after_first_checkpoint(child: Child, out: &Path) -> (std::process::Output, String) {
+    let t0 = Instant::now();
+    while !out.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    signal(&child, "-INT");
+    let done = child.wait_with_output().unwrap();
+    let err = stderr(&done);
+    (done, err)
+}
+
 fn has_partial(dir: &Path) -> bool {
     std::fs::read_dir(dir)
         .unwrap()
@@ -186,13 +199,7 @@ fn a_second_run_is_refused_and_sigint_leaves_a_resumable_set() {
     );
 
     // Past the first checkpoint, stop it.
-    while !out.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no checkpoint");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    signal(&first, "-INT");
-    let done = first.wait_with_output().unwrap();
-    let err = stderr(&done);
+    let (done, err) = interrupt_after_first_checkpoint(first, &out);
     assert_eq!(done.status.code(), Some(130), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("interrupted by SIGINT at step"), "{err}");
@@ -385,15 +392,7 @@ fn a_stopped_fine_tune_prints_a_resume_command_that_runs() {
     let mut args = tiny_train_args(&out, &config, 100_000, 200);
     let init_arg = init.display().to_string();
     args.extend(["--init".into(), init_arg.clone(), "--keep-optimizer".into()]);
-    let run = spawn(&args);
-    let t0 = Instant::now();
-    while !out.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no checkpoint");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    signal(&run, "-INT");
-    let done = run.wait_with_output().unwrap();
-    let err = stderr(&done);
+    let (done, err) = interrupt_after_first_checkpoint(spawn(&args), &out);
     assert_eq!(done.status.code(), Some(130), "{err}");
     let step = assert_consistent(&out);
     let resume = err.split("continue with: ").nth(1).unwrap();
