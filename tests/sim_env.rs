@@ -388,3 +388,46 @@ fn fixed_starts_take_the_tasks_hole_position_error() {
         }
     }
 }
+
+/// A force above the limit stops the arm at once, as a real arm's protective stop: the collision
+/// step ends at the control tick that crossed the limit instead of pressing on to the step's
+/// end (12 ticks per step here, so a crossing before the last tick is all but certain).
+#[test]
+fn a_force_collision_stops_the_arm_at_the_tick_that_crossed_the_limit() {
+    let mut task = task();
+    task.physics.ticks_per_step = 12;
+    // A full-down action holds about (contact stiffness × delta): 42 N at 4 mm, more at 10.
+    task.controller.delta = [0.01; 3];
+    let tick = task.physics.tick();
+    let limit = task.reward.force_limit;
+    let mut e = PegInHoleEnv::by_name("ur5e", task).unwrap();
+    e.reset_eval(0).unwrap();
+    // Above the face 15 mm off the axis (the hole's radius is 10 mm), then pressed 20 mm into it
+    // under pure position control.
+    assert_eq!(hold(&mut e, Vector3::new(0.015, 0.0, 0.005), 20), None);
+    let delta = Vector3::from(e.task().controller.delta);
+    for _ in 0..50 {
+        let target = Vector3::new(0.015, 0.0, -0.02);
+        let err = target - e.tip();
+        // Full motion gain, no force term (Kp_f = 0).
+        let mut a = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0f32];
+        for i in 0..3 {
+            a[i] = (err[i] / delta[i]).clamp(-1.0, 1.0) as f32;
+        }
+        let t0 = e.physics().time();
+        let s = e.step(&a);
+        let ticks = ((e.physics().time() - t0) / tick).round() as usize;
+        if let Some(o) = s.outcome {
+            assert_eq!(o, Outcome::Collision);
+            assert!(
+                f64::from(s.peak_force) > limit,
+                "collision at {} N",
+                s.peak_force
+            );
+            assert!(ticks < 12, "the collision step simulated all {ticks} ticks");
+            return;
+        }
+        assert_eq!(ticks, 12, "a step without a collision simulates every tick");
+    }
+    panic!("pressing 20 mm into the face never passed the force limit");
+}

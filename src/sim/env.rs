@@ -464,7 +464,9 @@ impl Environment for PegInHoleEnv {
             let (f, c) = self.control_tick();
             peak = peak.max(f);
             contact |= c;
-            if self.physics.unstable() {
+            // A protective stop, as a real arm's force limit: the tick that ends the episode
+            // is the last one simulated, so the arm does not press on for the rest of the step.
+            if self.physics.unstable() || c || f > self.task.reward.force_limit {
                 break;
             }
         }

@@ -274,6 +274,11 @@ impl Physics {
         self.data.com_pos();
     }
 
+    /// Simulated time since the last reset (s).
+    pub fn time(&self) -> f64 {
+        self.data.ffi().time
+    }
+
     /// One physics step.
     pub fn step(&mut self) {
         self.data.step();
