@@ -92,13 +92,13 @@ fn every_corner_of_the_randomized_cell_is_stable_and_searchable_on_both_arms() {
 }
 
 /// The Panda recipes' cells: the servo range in the Panda's own units reaches softer servos
-/// (×0.18) than the UR5e recipe's.
+/// (×0.18) than the UR5e recipe's, and up to twice the Panda's own stiffness (×2.2).
 #[test]
 fn every_corner_of_the_panda_cells_is_stable_and_searchable_on_the_panda() {
     let panda = load("task-randomized-panda.toml");
     assert_eq!(
         panda.randomize.as_ref().unwrap().servo_stiffness,
-        [0.18, 1.1]
+        [0.18, 2.2]
     );
     check_corners(&panda, "panda");
 }
