@@ -263,8 +263,10 @@ fn a_diverging_run_stops_and_keeps_the_last_good_checkpoint() {
     assert!(e.status.success(), "{}", stderr(&e));
 }
 
-/// MuJoCo's warnings of an unstable simulation (a 1 Hz control step) neither reach the
+/// MuJoCo's warnings of an unstable simulation (a 2 Hz control step) neither reach the
 /// terminal nor write `MUJOCO_LOG.TXT` into the working directory; the episodes end unstable.
+/// The force limit is lifted so that the protective stop does not end them before the physics
+/// blows up.
 #[test]
 fn mujoco_warnings_stay_out_of_the_terminal_and_the_working_directory() {
     let dir = tmp_dir("mjlog");
@@ -272,7 +274,8 @@ fn mujoco_warnings_stay_out_of_the_terminal_and_the_working_directory() {
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/task.toml"))
             .unwrap()
             .replace("control_hz = 60.0", "control_hz = 2.0")
-            .replace("substeps = 10 ", "substeps = 1 ");
+            .replace("substeps = 10 ", "substeps = 1 ")
+            .replace("force_limit = 50.0", "force_limit = 1e30");
     let task = dir.join("unstable.toml");
     std::fs::write(&task, task_text).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_pegrl"))
