@@ -466,7 +466,7 @@ impl Environment for PegInHoleEnv {
             contact |= c;
             // A protective stop, as a real arm's force limit: the tick that ends the episode
             // is the last one simulated, so the arm does not press on for the rest of the step.
-            if self.physics.unstable() || c || f > self.task.reward.force_limit {
+            if self.physics.unstable() || task::collides(&self.task.reward, c, f) {
                 break;
             }
         }

@@ -106,12 +106,18 @@ pub struct StepEvents {
     pub steps: usize,
 }
 
+/// A collision: a robot link touches the scene or the contact force passes the limit. The
+/// environment also stops the arm at the control tick where this first holds.
+pub fn collides(cfg: &RewardConfig, contact: bool, force: f64) -> bool {
+    contact || force > cfg.force_limit
+}
+
 /// The episode's outcome after a step, or `None` while it goes on; in this order of precedence:
 /// unstable, collision (a link contact or a force above the limit), success, timeout.
 pub fn outcome(task: &TaskConfig, e: &StepEvents, tip: &Vector3<f64>) -> Option<Outcome> {
     if e.unstable {
         Some(Outcome::Unstable)
-    } else if e.contact || e.peak_force > task.reward.force_limit {
+    } else if collides(&task.reward, e.contact, e.peak_force) {
         Some(Outcome::Collision)
     } else if inserted(task, tip) {
         Some(Outcome::Success)
