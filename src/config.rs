@@ -389,6 +389,11 @@ pub struct RewardConfig {
     /// Cost per newton of the episode's peak force above `force_soft_limit` (1/N); 0 = off.
     /// α·(force_limit − force_soft_limit) must stay below success_bonus − collision_penalty.
     pub alpha_force_excess: f64,
+    /// Cost of every learning step (a price of time): with it, waiting in place until the time
+    /// limit is worth about −step_cost / (1 − γ) to the bootstrapped critic instead of nearly
+    /// nothing. 0 = off (the paper's reward); absent in older configs = 0.
+    #[serde(default)]
+    pub step_cost: f64,
 }
 
 /// Episode starts.
@@ -618,6 +623,11 @@ impl TaskConfig {
                     self.reward.alpha_force_excess
                 )
             },
+        )?;
+        check(
+            self.reward.step_cost >= 0.0 && self.reward.step_cost.is_finite(),
+            path,
+            || format!("reward.step_cost = {} must be ≥ 0", self.reward.step_cost),
         )?;
         // Charged on the rise of the episode's peak, the force cost is bounded; a success,
         // however hard it pressed, must still return more than a collision.

@@ -503,6 +503,12 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         &mut cases,
     );
     task_case(
+        "reward.step_cost",
+        f(-0.1),
+        "reward.step_cost = -0.1 must be ≥ 0",
+        &mut cases,
+    );
+    task_case(
         "reward.alpha_force_excess",
         f(3.0),
         "reward.alpha_force_excess = 3 lets an episode's force cost reach 126",

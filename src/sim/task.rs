@@ -140,7 +140,7 @@ pub struct StepMotion {
     pub episode_peak_after: f64,
 }
 
-/// A step's reward: the dense cost, the shaping term, the gentle-contact cost and the
+/// A step's reward: the dense cost, the shaping term, the gentle-contact cost, the step cost and the
 /// outcome's bonus or penalty. A non-finite sum counts as a collision.
 pub fn step_reward(task: &TaskConfig, m: &StepMotion, outcome: Option<Outcome>) -> f64 {
     let cfg = &task.reward;
@@ -151,6 +151,7 @@ pub fn step_reward(task: &TaskConfig, m: &StepMotion, outcome: Option<Outcome>) 
     let reward = dense_reward(cfg, &true_goal(task), &m.tip, &m.force_error)
         + shaping_reward(cfg, &m.tip_before, &m.tip, terminal)
         + force_excess_reward(cfg, m.episode_peak_before, m.episode_peak_after)
+        - cfg.step_cost
         + match outcome {
             Some(Outcome::Success) => cfg.success_bonus,
             Some(Outcome::Collision | Outcome::Unstable) => cfg.collision_penalty,
@@ -322,6 +323,26 @@ mod tests {
         let still = StepMotion { tip: above, ..m };
         let bonus = step_reward(&t, &still, Some(Outcome::Success)) - step_reward(&t, &still, None);
         assert!((bonus - t.reward.success_bonus).abs() < 0.5, "{bonus}");
+    }
+
+    #[test]
+    fn the_step_cost_is_charged_on_every_step_whatever_its_outcome() {
+        let mut t = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+        let above = Vector3::new(0.001, 0.0, 0.01);
+        let m = StepMotion {
+            tip_before: above,
+            tip: above,
+            force_error: Vector3::new(0.0, 0.0, 0.4),
+            episode_peak_before: 0.4,
+            episode_peak_after: 0.4,
+        };
+        let outcomes = [None, Some(Outcome::Success), Some(Outcome::Timeout)];
+        let free: Vec<f64> = outcomes.iter().map(|&o| step_reward(&t, &m, o)).collect();
+        t.reward.step_cost = 0.25;
+        for (&o, r) in outcomes.iter().zip(free) {
+            let cost = r - step_reward(&t, &m, o);
+            assert!((cost - 0.25).abs() < 1e-12, "{o:?}: {cost}");
+        }
     }
 
     #[test]
