@@ -241,9 +241,10 @@ pub struct StudyArgs {
     /// are shipped; the shipped checkpoints are never overwritten by default].
     #[arg(long)]
     pub checkpoints: Option<PathBuf>,
-    /// Where the table, JSON and charts go.
-    #[arg(long, default_value = "results")]
-    pub out: PathBuf,
+    /// Where the table, JSON and charts go [default: results; with --seeds or --collect: the
+    /// runs' folder, beside the runs it reports on].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Fixed starts per scenario.
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
@@ -750,7 +751,7 @@ fn run_study(a: StudyArgs) -> Result<()> {
     let options = scenarios::StudyOptions {
         train,
         checkpoints,
-        out: a.out,
+        out: a.out.unwrap_or_else(|| PathBuf::from("results")),
         episodes: a.episodes,
         task: a.task,
     };
@@ -827,12 +828,13 @@ fn train_seeds(a: &StudyArgs) -> Result<()> {
 /// `pegrl study --collect DIR` (and the end of `--seeds`).
 fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
     let task = task_config(&a.task)?;
-    let runs = collect::collect(dir, &a.out, &task, a.episodes)?;
+    let out = a.out.clone().unwrap_or_else(|| dir.to_path_buf());
+    let runs = collect::collect(dir, &out, &task, a.episodes)?;
     println!(
         "{} runs of {}: report in {}",
         runs.len(),
         dir.display(),
-        a.out.join("seeds.md").display()
+        out.join("seeds.md").display()
     );
     if a.robustness {
         let path = a
@@ -848,10 +850,10 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
             &pegrl::config::default_eval_starts_path(),
             2,
         )?;
-        robustness::write_report(&a.out, &variants, &contenders, &cells)?;
+        robustness::write_report(&out, &variants, &contenders, &cells)?;
         println!(
             "robustness per seed in {}",
-            a.out.join("robustness.md").display()
+            out.join("robustness.md").display()
         );
     }
     Ok(())

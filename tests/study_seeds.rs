@@ -98,7 +98,8 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
         before
     );
 
-    // The robustness table per seed: every run's selected agent and both searches per arm.
+    // The robustness table per seed: every run's selected agent and both searches per arm,
+    // written beside the runs when no --out is given.
     let variants = dir.join("variants.toml");
     std::fs::write(
         &variants,
@@ -111,12 +112,12 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
         .arg(&runs)
         .arg("--variants")
         .arg(&variants)
-        .arg("--out")
-        .arg(&out)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let md = std::fs::read_to_string(out.join("robustness.md")).unwrap();
+    assert!(!out.join("robustness.md").exists());
+    assert!(runs.join("seeds.md").exists());
+    let md = std::fs::read_to_string(runs.join("robustness.md")).unwrap();
     for row in [
         "| friction 0.8 | arm seed 3 |",
         "| friction 0.8 | tuned seed 4 |",
