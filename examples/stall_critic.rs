@@ -1,6 +1,6 @@
 //! What the critics believe at a stall, against what happens. Runs a checkpoint's online
 //! actor's deterministic policy from one fixed start until the tip has stood still for 10 steps
-//! without touching anything, then at that state (1) prints the twin critics' Q for the
+//! with under 1 N of contact force, then at that state (1) prints the twin critics' Q for the
 //! policy's action with its z component replaced by other values, and (2) replays the same
 //! start, forces each of those z actions for 10 steps from the stall and lets the policy go
 //! on, and prints the outcome and the discounted return from the stall
@@ -41,9 +41,9 @@ fn run() -> Result<()> {
         .parse()
         .map_err(|_| Error::Invalid(format!("START = {start:?} is not a whole number")))?;
     let task = TaskConfig::load(Path::new(task))?;
-    let gamma = 0.99_f64;
     let mut env = PegInHoleEnv::by_name(robot, task)?;
     let mut agent = load_agent(Path::new(model))?;
+    let gamma = f64::from(agent.config().gamma);
     let Some((t_stall, obs, action)) = find_stall(&mut env, &mut agent, start)? else {
         println!("start {start}: no stall (the episode ended or kept moving)");
         return Ok(());
@@ -63,7 +63,7 @@ fn run() -> Result<()> {
     for &az in &candidates {
         let mut a = action.clone();
         a[Z] = az;
-        let (q1, q2) = critic_q(&agent, &obs, &a);
+        let (q1, q2) = critic_q(&agent, &obs, &a)?;
         let (outcome, steps, ret, peak) =
             forced_rollout(&mut env, &mut agent, start, t_stall, az, gamma)?;
         println!(
@@ -75,7 +75,7 @@ fn run() -> Result<()> {
 }
 
 /// Steps the deterministic policy until the tip has moved less than 0.02 mm over the last
-/// `STILL_STEPS` steps; returns the step index, observation and action there.
+/// `STILL_STEPS` steps under 1 N of force; returns the step index, observation and action.
 fn find_stall(
     env: &mut PegInHoleEnv,
     agent: &mut SacAgent<Backend>,
@@ -85,7 +85,8 @@ fn find_stall(
     let mut tips = vec![env.tip()];
     for t in 0.. {
         let action = agent.act_online_mean(&obs);
-        if t >= STILL_STEPS && (tips[t] - tips[t - STILL_STEPS]).norm() < 2e-5 {
+        let still = t >= STILL_STEPS && (tips[t] - tips[t - STILL_STEPS]).norm() < 2e-5;
+        if still && env.force().norm() < 1.0 {
             return Ok(Some((t, obs, action)));
         }
         let step = env.step(&action);
@@ -98,7 +99,7 @@ fn find_stall(
     unreachable!("the loop returns")
 }
 
-fn critic_q(agent: &SacAgent<Backend>, obs: &[f32], action: &[f32]) -> (f32, f32) {
+fn critic_q(agent: &SacAgent<Backend>, obs: &[f32], action: &[f32]) -> Result<(f32, f32)> {
     let device = agent.device().clone();
     let o = Tensor::<Backend, 2>::from_data(TensorData::new(obs.to_vec(), [1, obs.len()]), &device);
     let a = Tensor::<Backend, 2>::from_data(
@@ -110,8 +111,14 @@ fn critic_q(agent: &SacAgent<Backend>, obs: &[f32], action: &[f32]) -> (f32, f32
         .forward(o, a)
         .into_data()
         .to_vec::<f32>()
-        .unwrap_or_default();
-    (q[0], q[1])
+        .map_err(|e| Error::Invalid(format!("critic output: {e:?}")))?;
+    match q.as_slice() {
+        [q1, q2] => Ok((*q1, *q2)),
+        _ => Err(Error::Invalid(format!(
+            "critic output of {} values, not 2",
+            q.len()
+        ))),
+    }
 }
 
 /// Replays `start` to the stall, forces `az` for `FORCED_STEPS` steps (the rest of the action
@@ -138,6 +145,11 @@ fn forced_rollout(
             peak = peak.max(step.peak_force);
         }
         if let Some(outcome) = step.outcome {
+            if t < t_stall {
+                return Err(Error::Invalid(format!(
+                    "the replay of start {start} ended at step {t}, before the stall at {t_stall}"
+                )));
+            }
             return Ok((outcome, t + 1 - t_stall, ret, peak));
         }
         obs = step.observation;

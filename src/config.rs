@@ -353,10 +353,6 @@ pub struct ControllerConfig {
     pub force_goal: f64,
 }
 
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
-}
-
 /// Reward terms (paper eq. 3–4) and episode limits.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -395,9 +391,9 @@ pub struct RewardConfig {
     pub alpha_force_excess: f64,
     /// Cost of every learning step (a price of time): with it, waiting in place until the time
     /// limit is worth about −step_cost / (1 − γ) to the bootstrapped critic instead of nearly
-    /// nothing. Optional, 0 = off (the paper's reward); left out of the serialized task when
-    /// 0, so runs recorded before it existed still resume.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    /// nothing. Optional, 0 = off (the paper's reward). With the collision penalty at −5 it
+    /// makes a crash pay more than a wait once more than |penalty| / step_cost steps are left.
+    #[serde(default)]
     pub step_cost: f64,
 }
 

@@ -416,13 +416,26 @@ fn check_same_run(meta: &CheckpointMeta, opts: &TrainOptions, out: &Path) -> Res
             opts.env_name
         )));
     }
-    if let Some(diff) = first_difference(&meta.task_config, &opts.task_config) {
+    let (stored, given) = (
+        canonical_task(&meta.task_config),
+        canonical_task(&opts.task_config),
+    );
+    if let Some(diff) = first_difference(&stored, &given) {
         return Err(Error::Invalid(format!(
             "cannot resume: the task differs from the one {} was trained with: {diff} ({hint})",
             out.display()
         )));
     }
     Ok(())
+}
+
+/// A task text as this build writes it, when it is one: a run recorded before an optional
+/// key existed (e.g. `reward.step_cost`) reads as that key at its default, not as a change.
+fn canonical_task(text: &str) -> String {
+    toml::from_str::<crate::config::TaskConfig>(text)
+        .ok()
+        .and_then(|task| toml::to_string(&task).ok())
+        .unwrap_or_else(|| text.to_string())
 }
 
 /// The first key at which two TOML documents differ, as "physics.substeps: 10 stored, 20
@@ -1299,5 +1312,28 @@ mod tests {
         };
         assert!(old.beaten_by(&report(50.0, 12, 90.0)));
         assert!(!old.beaten_by(&report(50.0, 0, 110.0)));
+    }
+
+    #[test]
+    fn a_task_recorded_before_an_optional_key_resumes_and_a_real_change_does_not() {
+        let task =
+            crate::config::TaskConfig::load(&crate::config::TaskConfig::default_path()).unwrap();
+        let now = toml::to_string(&task).unwrap();
+        assert!(now.contains("step_cost"), "{now}");
+        let before: String = now
+            .lines()
+            .filter(|l| !l.starts_with("step_cost"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(before, now);
+        assert_eq!(
+            first_difference(&canonical_task(&before), &canonical_task(&now)),
+            None
+        );
+        let changed = now.replace("substeps = 10", "substeps = 20");
+        assert_eq!(
+            first_difference(&canonical_task(&now), &canonical_task(&changed)).as_deref(),
+            Some("physics.substeps: 10 stored, 20 given")
+        );
     }
 }
