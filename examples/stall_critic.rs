@@ -44,7 +44,12 @@ fn run() -> Result<()> {
     let mut env = PegInHoleEnv::by_name(robot, task)?;
     let mut agent = load_agent(Path::new(model))?;
     let gamma = f64::from(agent.config().gamma);
-    let Some((t_stall, obs, action)) = find_stall(&mut env, &mut agent, start)? else {
+    let Some(Stall {
+        step: t_stall,
+        obs,
+        action,
+    }) = find_stall(&mut env, &mut agent, start)?
+    else {
         println!("start {start}: no stall (the episode ended or kept moving)");
         return Ok(());
     };
@@ -74,20 +79,31 @@ fn run() -> Result<()> {
     Ok(())
 }
 
+/// Where the policy stood still: the step index, the observation and the policy's action.
+struct Stall {
+    step: usize,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+}
+
 /// Steps the deterministic policy until the tip has moved less than 0.02 mm over the last
 /// `STILL_STEPS` steps under 1 N of force; returns the step index, observation and action.
 fn find_stall(
     env: &mut PegInHoleEnv,
     agent: &mut SacAgent<Backend>,
     start: usize,
-) -> Result<Option<(usize, Vec<f32>, Vec<f32>)>> {
+) -> Result<Option<Stall>> {
     let mut obs = env.reset_eval(start)?;
     let mut tips = vec![env.tip()];
     for t in 0.. {
         let action = agent.act_online_mean(&obs);
         let still = t >= STILL_STEPS && (tips[t] - tips[t - STILL_STEPS]).norm() < 2e-5;
         if still && env.force().norm() < 1.0 {
-            return Ok(Some((t, obs, action)));
+            return Ok(Some(Stall {
+                step: t,
+                obs,
+                action,
+            }));
         }
         let step = env.step(&action);
         if step.done() {
@@ -100,7 +116,7 @@ fn find_stall(
 }
 
 fn critic_q(agent: &SacAgent<Backend>, obs: &[f32], action: &[f32]) -> Result<(f32, f32)> {
-    let device = agent.device().clone();
+    let device = *agent.device();
     let o = Tensor::<Backend, 2>::from_data(TensorData::new(obs.to_vec(), [1, obs.len()]), &device);
     let a = Tensor::<Backend, 2>::from_data(
         TensorData::new(action.to_vec(), [1, action.len()]),
