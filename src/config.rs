@@ -392,7 +392,8 @@ pub struct RewardConfig {
     /// Cost of every learning step (a price of time): with it, waiting in place until the time
     /// limit is worth about −step_cost / (1 − γ) to the bootstrapped critic instead of nearly
     /// nothing. Optional, 0 = off (the paper's reward). With the collision penalty at −5 it
-    /// makes a crash pay more than a wait once more than |penalty| / step_cost steps are left.
+    /// makes a link contact (no force cost) pay more than a wait once more than
+    /// |penalty| / step_cost steps are left.
     #[serde(default)]
     pub step_cost: f64,
 }
