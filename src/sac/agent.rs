@@ -74,6 +74,7 @@ struct StepInputs<B: AutodiffBackend> {
     next_obs: Tensor<B::InnerBackend, 2>,
     rewards: Tensor<B::InnerBackend, 2>,
     terminated: Tensor<B::InnerBackend, 2>,
+    horizon_discount: Tensor<B::InnerBackend, 2>,
     /// Indices of the demonstration rows; `None` when cloning is off or none are in the batch.
     demo_rows: Option<Tensor<B, 1, Int>>,
     noise_pi: Tensor<B, 2>,
@@ -390,6 +391,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
             next_obs: inner(&batch.next_obs, o),
             rewards: inner(&batch.rewards, 1),
             terminated: inner(&batch.terminated, 1),
+            horizon_discount: inner(&batch.horizon_discount, 1),
             demo_rows: cloning
                 .then(|| Tensor::from_data(TensorData::new(demo_rows, [rows]), &device)),
             noise_pi: self.noise::<B>(n, &device),
@@ -444,6 +446,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
         let target_q = soft_target(
             step.rewards.clone(),
             step.terminated.clone(),
+            step.horizon_discount.clone(),
             next_q,
             next_log_prob,
             self.config.gamma,

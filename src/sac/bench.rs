@@ -59,13 +59,15 @@ pub fn gradient_step_median_with(
     let device = Default::default();
     let mut agent = SacAgent::<Backend>::new(config.clone(), obs_size, action_size, 0, &device)?;
     let mut rng = StdRng::seed_from_u64(1);
-    let buffer = random_buffer(
+    let mut buffer = random_buffer(
         10_000.max(config.batch_size),
         obs_size,
         action_size,
         &mut rng,
     )?;
-    let demos = random_buffer(5_000, obs_size, action_size, &mut rng)?;
+    let mut demos = random_buffer(5_000, obs_size, action_size, &mut rng)?;
+    buffer.set_horizon(config.horizon());
+    demos.set_horizon(config.horizon());
     let demo_rows = (config.demo_fraction * config.batch_size as f32).round() as usize;
     let mut batch = Batch::default();
     let mut step = |batch: &mut Batch, rng: &mut StdRng| {

@@ -4,6 +4,11 @@
 //! exposes only `terminated` as the "done" mask, so a time-limit cut still bootstraps. Sampling
 //! is uniform with replacement (as SB3's `np.random.randint`) from the caller's seeded `StdRng`,
 //! so a seed reproduces the batches exactly.
+//!
+//! With an n-step horizon ([`ReplayBuffer::set_horizon`]) a sampled row sums up to `n`
+//! discounted rewards of its episode and bootstraps from the state after the last of them
+//! (Sutton & Barto §7.1; the uncorrected form of Rainbow, D4PG and DrQ-v2). Rows never cross an
+//! episode's end or the write position, so the sum stops early there.
 
 use rand::Rng;
 use rand::rngs::StdRng;
@@ -35,6 +40,9 @@ pub struct Batch {
     pub next_obs: Vec<f32>,
     /// `[size]`: 1.0 where the episode ended in a terminal state. Truncations are 0 here.
     pub terminated: Vec<f32>,
+    /// `[size]`: γ^(m−1) for a row that sums m rewards, so the bootstrap is discounted by
+    /// γ · this (1.0 with a one-step horizon).
+    pub horizon_discount: Vec<f32>,
     /// `[size]`: 1.0 for rows drawn from demonstrations (behaviour-cloning targets).
     pub demo: Vec<f32>,
 }
@@ -47,8 +55,25 @@ impl Batch {
         self.actions.clear();
         self.rewards.clear();
         self.terminated.clear();
+        self.horizon_discount.clear();
         self.demo.clear();
     }
+}
+
+/// How many rewards a sampled row sums, and their discount.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Horizon {
+    /// Rewards per row, at least 1 (1 = the one-step target of SB3 and the paper).
+    pub steps: usize,
+    /// The learner's discount factor.
+    pub gamma: f32,
+}
+
+impl Horizon {
+    pub const ONE_STEP: Self = Self {
+        steps: 1,
+        gamma: 1.0,
+    };
 }
 
 /// Largest replay buffer, in transitions (SB3's default is 1e6). With the peg-in-hole sizes a
@@ -71,6 +96,7 @@ pub struct ReplayBuffer {
     rewards: Vec<f32>,
     terminated: Vec<bool>,
     truncated: Vec<bool>,
+    horizon: Horizon,
 }
 
 impl ReplayBuffer {
@@ -99,7 +125,26 @@ impl ReplayBuffer {
             rewards: vec![0.0; capacity],
             terminated: vec![false; capacity],
             truncated: vec![false; capacity],
+            horizon: Horizon::ONE_STEP,
         })
+    }
+
+    /// Sample rows of `horizon.steps` rewards from now on (the stored transitions are the same
+    /// whatever the horizon; it is not saved with them).
+    pub fn set_horizon(&mut self, horizon: Horizon) {
+        self.horizon = Horizon {
+            steps: horizon.steps.max(1),
+            ..horizon
+        };
+    }
+
+    /// Mark the newest transition as the end of its episode: the next one pushed starts
+    /// another (a resumed run resets its environment), so no n-step row may join the two.
+    pub fn cut_episode(&mut self) {
+        if self.len > 0 {
+            let newest = (self.pos + self.capacity - 1) % self.capacity;
+            self.truncated[newest] = true;
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -192,16 +237,36 @@ impl ReplayBuffer {
         out.size += rows;
         for _ in 0..rows {
             let i = rng.gen_range(0..self.len);
+            let (last, reward, discount) = self.n_step_return(i);
             out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
             out.next_obs
-                .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+                .extend_from_slice(&self.next_obs[last * o..(last + 1) * o]);
             out.actions
                 .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
-            out.rewards.push(self.rewards[i]);
+            out.rewards.push(reward);
             out.terminated
-                .push(if self.terminated[i] { 1.0 } else { 0.0 });
+                .push(if self.terminated[last] { 1.0 } else { 0.0 });
+            out.horizon_discount.push(discount);
             out.demo.push(if demo { 1.0 } else { 0.0 });
         }
+    }
+
+    /// From slot `first`: the slot of the last transition summed, the discounted sum of the
+    /// rewards up to it, and γ^(m−1) for m rewards. The sum stops at the horizon, at an
+    /// episode's end and before the write position (the slot after it is not its successor).
+    fn n_step_return(&self, first: usize) -> (usize, f32, f32) {
+        let (mut slot, mut reward, mut discount) = (first, 0.0f32, 1.0f32);
+        for k in 0..self.horizon.steps {
+            reward += discount * self.rewards[slot];
+            let next = (slot + 1) % self.capacity;
+            let ended = self.terminated[slot] || self.truncated[slot];
+            if ended || k + 1 == self.horizon.steps || next == self.pos {
+                break;
+            }
+            discount *= self.horizon.gamma;
+            slot = next;
+        }
+        (slot, reward, discount)
     }
 
     /// Sample a fresh batch.
@@ -380,6 +445,74 @@ mod tests {
         assert!(b.transition(3).is_none());
         assert_eq!(b.oldest(), 1);
         assert_eq!(ReplayBuffer::new(3, 2, 1).unwrap().oldest(), 0);
+    }
+
+    /// Each sampled row's (first reward k, summed reward, bootstrap k, terminated, discount),
+    /// one per distinct first slot.
+    fn rows_by_first(b: &ReplayBuffer) -> Vec<(f32, f32, f32, f32, f32)> {
+        let batch = b.sample(400, &mut StdRng::seed_from_u64(5));
+        let mut rows: Vec<_> = (0..batch.size)
+            .map(|i| {
+                let (first, next) = (batch.obs[2 * i], batch.next_obs[2 * i] - 0.5);
+                let d = batch.horizon_discount[i];
+                (first, batch.rewards[i], next, batch.terminated[i], d)
+            })
+            .collect();
+        rows.sort_by(|x, y| x.0.total_cmp(&y.0));
+        rows.dedup_by(|x, y| x.0 == y.0);
+        rows
+    }
+
+    #[test]
+    fn an_n_step_row_sums_its_episode_and_stops_at_its_end_and_at_the_write_position() {
+        // Episode A: rewards 1, 2, 3 (terminated). Episode B: 4, 5 (truncated). Then 6, 7, the
+        // newest, whose successor is not stored yet.
+        let mut b = ReplayBuffer::new(10, 2, 1).unwrap();
+        for k in 1..=7 {
+            push(&mut b, k as f32, k == 3, k == 5);
+        }
+        b.set_horizon(Horizon {
+            steps: 3,
+            gamma: 0.5,
+        });
+        let rows = rows_by_first(&b);
+        let expect = [
+            (1.0, 1.0 + 0.5 * 2.0 + 0.25 * 3.0, 3.0, 1.0, 0.25),
+            (2.0, 2.0 + 0.5 * 3.0, 3.0, 1.0, 0.5),
+            (3.0, 3.0, 3.0, 1.0, 1.0),
+            (4.0, 4.0 + 0.5 * 5.0, 5.0, 0.0, 0.5),
+            (5.0, 5.0, 5.0, 0.0, 1.0),
+            (6.0, 6.0 + 0.5 * 7.0, 7.0, 0.0, 0.5),
+            (7.0, 7.0, 7.0, 0.0, 1.0),
+        ];
+        assert_eq!(rows, expect);
+        // The same transitions with a one-step horizon are the stored ones, exactly.
+        b.set_horizon(Horizon::ONE_STEP);
+        for (first, reward, next, _, d) in rows_by_first(&b) {
+            assert_eq!((reward, next, d), (first, first, 1.0));
+        }
+    }
+
+    #[test]
+    fn an_n_step_row_does_not_wrap_into_the_oldest_slot_or_across_a_cut() {
+        // Capacity 4 after 6 pushes holds 3, 4, 5, 6 with 6 in slot 1 and 3 (the oldest) in slot 2.
+        let mut b = ReplayBuffer::new(4, 2, 1).unwrap();
+        for k in 1..=6 {
+            push(&mut b, k as f32, false, false);
+        }
+        b.set_horizon(Horizon {
+            steps: 2,
+            gamma: 0.5,
+        });
+        let rows = rows_by_first(&b);
+        let sums: Vec<(f32, f32)> = rows.iter().map(|r| (r.0, r.1)).collect();
+        assert_eq!(sums, [(3.0, 5.0), (4.0, 6.5), (5.0, 8.0), (6.0, 6.0)]);
+        // A resumed run starts a new episode after the newest stored transition.
+        b.cut_episode();
+        push(&mut b, 7.0, false, false);
+        let rows = rows_by_first(&b);
+        assert_eq!((rows[2].0, rows[2].1), (6.0, 6.0));
+        assert_eq!((rows[1].0, rows[1].1), (5.0, 5.0 + 0.5 * 6.0));
     }
 
     #[test]

@@ -28,6 +28,10 @@ pub struct SacConfig {
     pub tau: f32,
     /// Discount factor (SB3 `gamma` = 0.99).
     pub gamma: f32,
+    /// Rewards summed per critic target before it bootstraps (n-step returns, uncorrected as
+    /// in Rainbow and DrQ-v2; SB3 and the paper use 1). A longer horizon carries an outcome n
+    /// steps back per update and corrects a state whose value is its own target γⁿ at a time.
+    pub n_step: usize,
     /// Gradient steps per environment step (SB3 `train_freq` 1, `gradient_steps` 1).
     pub gradient_steps: usize,
     /// Uniform random-action steps before learning when training from scratch (SPEC: 1000;
@@ -78,6 +82,7 @@ impl Default for SacConfig {
             batch_size: 256,
             tau: 0.005,
             gamma: 0.99,
+            n_step: 1,
             gradient_steps: 1,
             learning_starts: 1000,
             ent_coef_init: 1.0,
@@ -100,6 +105,8 @@ impl Default for SacConfig {
 /// size beyond them would exhaust memory or abort the process rather than fail).
 pub const MAX_BATCH_SIZE: usize = 16_384;
 pub const MAX_GRADIENT_STEPS: usize = 1_000;
+/// Longest n-step horizon (an episode of the arms lasts at most 200 steps).
+pub const MAX_N_STEP: usize = 200;
 pub const MAX_LAYER_WIDTH: usize = 4_096;
 pub const MAX_HIDDEN_LAYERS: usize = 8;
 /// Largest actor + twin critics: 10M parameters, 40 MB per copy (the agent keeps about six:
@@ -136,6 +143,14 @@ impl SacConfig {
     pub fn to_toml_string(&self) -> String {
         // Serializing a plain struct of numbers and vectors cannot fail.
         toml::to_string(self).unwrap_or_default()
+    }
+
+    /// The replay horizon of the critic targets.
+    pub fn horizon(&self) -> crate::sac::buffer::Horizon {
+        crate::sac::buffer::Horizon {
+            steps: self.n_step,
+            gamma: self.gamma,
+        }
     }
 
     /// The entropy target for an action space of `action_size` dimensions.
@@ -182,8 +197,14 @@ impl SacConfig {
                 return Err(format!("{name} must be a positive number, got {value}"));
             }
         }
-        if self.batch_size == 0 || self.buffer_size == 0 || self.gradient_steps == 0 {
-            return Err("batch_size, buffer_size and gradient_steps must be at least 1".into());
+        if self.batch_size == 0
+            || self.buffer_size == 0
+            || self.gradient_steps == 0
+            || self.n_step == 0
+        {
+            return Err(
+                "batch_size, buffer_size, gradient_steps and n_step must be at least 1".into(),
+            );
         }
         if self.batch_size > self.buffer_size {
             return Err(format!(
@@ -255,6 +276,7 @@ impl SacConfig {
             ),
             ("batch_size", self.batch_size, MAX_BATCH_SIZE),
             ("gradient_steps", self.gradient_steps, MAX_GRADIENT_STEPS),
+            ("n_step", self.n_step, MAX_N_STEP),
         ];
         for (name, value, max) in sizes {
             if value > max {
@@ -312,6 +334,8 @@ mod tests {
                 "exceeds its upper bound",
             ),
             ("actor_hidden = [100000000, 64]", "width 100000000 exceeds"),
+            ("n_step = 0", "n_step must be at least 1"),
+            ("n_step = 201", "n_step = 201 exceeds its upper bound 200"),
         ] {
             let err = SacConfig::from_toml_str(text, p).unwrap_err().to_string();
             assert!(err.contains(named), "{text}: {err}");

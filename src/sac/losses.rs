@@ -1,6 +1,8 @@
 //! SAC's losses as pure functions, in SB3's form (`sac/sac.py`, `SAC.train`).
 //!
-//! * critic: `0.5 · Σ_k MSE(Q_k(s, a), y)`, `y = r + γ(1 − terminated)(min_k Q̄_k(s', a') − α log π(a'|s'))`;
+//! * critic: `0.5 · Σ_k MSE(Q_k(s, a), y)`, `y = r + γ(1 − terminated)(min_k Q̄_k(s', a') − α log π(a'|s'))`
+//!   (with an n-step horizon `r` is the discounted sum of m ≤ n rewards, `s'` the state after
+//!   them, and the bootstrap is discounted by γ^m);
 //! * actor: `mean(α log π(a|s) − min_k Q_k(s, a))`, `a ~ π(·|s)` reparameterized;
 //! * entropy coefficient: `−mean(log α · (log π + H̄))` with `log π` detached — optimizing
 //!   log α rather than α follows softlearning#37 (cited in SB3 `sac.py`).
@@ -9,13 +11,15 @@ use burn::tensor::Tensor;
 use burn::tensor::backend::Backend;
 
 /// Soft Bellman target. Only `terminated` stops bootstrapping: a time-limit truncation still
-/// bootstraps (SB3 issue #284; the buffer keeps the two flags apart).
+/// bootstraps (SB3 issue #284; the buffer keeps the two flags apart). `horizon_discount` is
+/// γ^(m−1) for a row of m rewards (all ones for one-step targets, which leave them exact).
 ///
 /// # Shapes
 /// all `[batch, 1]` → `[batch, 1]`
 pub fn soft_target<B: Backend>(
     reward: Tensor<B, 2>,
     terminated: Tensor<B, 2>,
+    horizon_discount: Tensor<B, 2>,
     next_min_q: Tensor<B, 2>,
     next_log_prob: Tensor<B, 2>,
     gamma: f32,
@@ -23,7 +27,7 @@ pub fn soft_target<B: Backend>(
 ) -> Tensor<B, 2> {
     let soft_value = next_min_q - next_log_prob.mul_scalar(alpha);
     let not_done = terminated.neg().add_scalar(1.0);
-    reward + not_done * soft_value.mul_scalar(gamma)
+    reward + not_done * (soft_value.mul_scalar(gamma) * horizon_discount)
 }
 
 /// Twin critic loss `0.5 · Σ_k mean_i (Q_k,i − y_i)²`.
@@ -101,11 +105,25 @@ mod tests {
         let t = Tensor::<Inner, 2>::from_floats([[0.0], [1.0]], &dev);
         let q = Tensor::<Inner, 2>::from_floats([[10.0], [10.0]], &dev);
         let lp = Tensor::<Inner, 2>::from_floats([[-2.0], [-2.0]], &dev);
-        let y = soft_target(r, t, q, lp, 0.5, 0.5)
+        let one = Tensor::<Inner, 2>::ones([2, 1], &dev);
+        let y = soft_target(r, t, one, q, lp, 0.5, 0.5)
             .into_data()
             .to_vec::<f32>()
             .unwrap();
         assert_eq!(y, vec![1.0 + 0.5 * (10.0 + 1.0), 1.0]);
+    }
+
+    #[test]
+    fn an_n_step_target_discounts_its_bootstrap_by_gamma_to_the_m() {
+        // A row of m = 3 rewards carries γ^(m−1) = 0.25 at γ = 0.5: the bootstrap weighs 0.125.
+        let dev = Default::default();
+        let r = Tensor::<Inner, 2>::from_floats([[1.75]], &dev);
+        let t = Tensor::<Inner, 2>::zeros([1, 1], &dev);
+        let d = Tensor::<Inner, 2>::from_floats([[0.25]], &dev);
+        let q = Tensor::<Inner, 2>::from_floats([[8.0]], &dev);
+        let lp = Tensor::<Inner, 2>::zeros([1, 1], &dev);
+        let y: f32 = soft_target(r, t, d, q, lp, 0.5, 0.5).into_scalar();
+        assert_eq!(y, 1.75 + 0.125 * 8.0);
     }
 
     #[test]

@@ -17,7 +17,7 @@ pub mod polyak;
 pub mod pool;
 
 pub use agent::{SacAgent, UpdateStats};
-pub use buffer::{Batch, ReplayBuffer, Transition};
+pub use buffer::{Batch, Horizon, ReplayBuffer, Transition};
 pub use checkpoint::{CheckpointMeta, LoadOptions};
 pub use config::SacConfig;
 pub use networks::Backend;

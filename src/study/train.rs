@@ -589,7 +589,12 @@ fn open_buffers(
         _ => None,
     };
     let (buffer, demos, set_state) = match restored {
-        Some(r) => (r.buffer.resized(capacity)?, r.demos, r.state),
+        Some(r) => {
+            let mut buffer = r.buffer.resized(capacity)?;
+            // The stopped run's last episode ends here: the resumed one resets its env.
+            buffer.cut_episode();
+            (buffer, r.demos, r.state)
+        }
         None => (
             ReplayBuffer::new(capacity, sizes.0, sizes.1)?,
             None,
@@ -631,8 +636,10 @@ impl<'a> Run<'a> {
             .buffer_size
             .min(opts.steps.max(1) as usize)
             .max(cfg.batch_size);
-        let (buffer, demos, set_state) =
+        let (mut buffer, mut demos, set_state) =
             open_buffers(files.as_ref(), meta.as_ref(), sizes, capacity, opts)?;
+        buffer.set_horizon(cfg.horizon());
+        demos.set_horizon(cfg.horizon());
         let log = match &files {
             Some(f) => Some(CsvLog::open(&f.log, opts.resume)?),
             None => opts
