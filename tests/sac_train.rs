@@ -375,3 +375,42 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
     let val = pegrl::study::eval::validate(&mut env, &mut agent_policy, 2, 7).unwrap();
     assert_ne!(test.returns, val.returns);
 }
+
+/// `n_step` reaches the learner: on one seed, three-step targets give other critic losses than
+/// one-step ones, and they learn Pendulum (RL Zoo config) as the one-step targets do.
+#[test]
+fn n_step_targets_change_the_updates_and_learn_pendulum() {
+    let dir = tmp_dir("nstep");
+    let critic_losses = |n_step: usize| -> Vec<String> {
+        let log = dir.join(format!("n{n_step}.csv"));
+        let mut opts = TrainOptions::new(600, 4);
+        opts.progress = false;
+        opts.eval_every = 0;
+        opts.eval_episodes = 1;
+        opts.log = Some(log.clone());
+        let cfg = SacConfig { n_step, ..tiny() };
+        train(&mut Pendulum::new(4), &cfg, &opts).unwrap();
+        let text = std::fs::read_to_string(&log).unwrap();
+        let rows = text.lines().filter(|l| l.starts_with("episode,"));
+        rows.map(|l| l.split(',').nth(7).unwrap().to_string())
+            .collect()
+    };
+    let (one, three) = (critic_losses(1), critic_losses(3));
+    assert_eq!(one.len(), 3);
+    assert_eq!(one, critic_losses(1), "a seed reproduces its run");
+    assert_ne!(one, three);
+
+    let mut env = Pendulum::new(10);
+    let mut opts = TrainOptions::new(4000, 1);
+    opts.progress = false;
+    opts.eval_every = 0;
+    opts.eval_episodes = 10;
+    let cfg = SacConfig {
+        n_step: 3,
+        ..pendulum_config()
+    };
+    let ret = train(&mut env, &cfg, &opts).unwrap().final_eval.mean_return;
+    eprintln!("pendulum 4000 steps, 3-step targets: {ret:.1}");
+    // The one-step bound of `pendulum_short_training_beats_random` (random: below −900).
+    assert!(ret > -450.0, "trained mean return {ret}");
+}
