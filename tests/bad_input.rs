@@ -116,7 +116,7 @@ const BOUNDED_TASK: [&str; 4] = [
     "physics.ticks_per_step",
     "reward.max_steps",
 ];
-const BOUNDED_SAC: [&str; 3] = ["buffer_size", "batch_size", "gradient_steps"];
+const BOUNDED_SAC: [&str; 4] = ["buffer_size", "batch_size", "gradient_steps", "n_step"];
 const BOUNDED_RECIPE: [&str; 1] = ["demo_episodes"];
 
 /// Cases generated from one shipped config; `command` runs a file in place of it.

@@ -414,3 +414,35 @@ fn n_step_targets_change_the_updates_and_learn_pendulum() {
     // The one-step bound of `pendulum_short_training_beats_random` (random: below −900).
     assert!(ret > -450.0, "trained mean return {ret}");
 }
+
+/// A run resumed in the middle of an episode starts another one: the stopped run's last
+/// transition is marked as its episode's end in the replay, so no n-step row joins the two.
+#[test]
+fn a_resume_mid_episode_cuts_the_stopped_episode_in_the_replay() {
+    let dir = tmp_dir("cut");
+    let out = dir.join("run.mpk");
+    let replay =
+        || ReplayBuffer::from_bytes(&std::fs::read(out.with_extension("buffer")).unwrap()).unwrap();
+    let mut opts = TrainOptions::new(350, 5);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_every = 0;
+    opts.eval_episodes = 1;
+    opts.env_name = "pendulum".into();
+    let cfg = SacConfig {
+        n_step: 3,
+        ..tiny()
+    };
+    train(&mut Pendulum::new(5), &cfg, &opts).unwrap();
+    // Pendulum's episodes are cut at 200 steps; the run stopped 150 steps into its second.
+    let before = replay();
+    assert_eq!(before.len(), 350);
+    assert!(before.truncated_at(199) && !before.truncated_at(349));
+    opts.steps = 450;
+    opts.resume = true;
+    train(&mut Pendulum::new(5), &cfg, &opts).unwrap();
+    let after = replay();
+    assert_eq!(after.len(), 450);
+    assert!(after.truncated_at(199) && after.truncated_at(349));
+    assert!(!after.truncated_at(348) && !after.truncated_at(350) && !after.truncated_at(449));
+}

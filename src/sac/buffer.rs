@@ -143,7 +143,10 @@ impl ReplayBuffer {
     pub fn cut_episode(&mut self) {
         if self.len > 0 {
             let newest = (self.pos + self.capacity - 1) % self.capacity;
-            self.truncated[newest] = true;
+            // An episode that ended there already keeps its own flag.
+            if !self.terminated[newest] {
+                self.truncated[newest] = true;
+            }
         }
     }
 
@@ -255,16 +258,16 @@ impl ReplayBuffer {
     /// rewards up to it, and γ^(m−1) for m rewards. The sum stops at the horizon, at an
     /// episode's end and before the write position (the slot after it is not its successor).
     fn n_step_return(&self, first: usize) -> (usize, f32, f32) {
-        let (mut slot, mut reward, mut discount) = (first, 0.0f32, 1.0f32);
-        for k in 0..self.horizon.steps {
-            reward += discount * self.rewards[slot];
+        // The first reward as stored, so that one-step rows are the stored transitions exactly.
+        let (mut slot, mut reward, mut discount) = (first, self.rewards[first], 1.0f32);
+        for _ in 1..self.horizon.steps {
             let next = (slot + 1) % self.capacity;
-            let ended = self.terminated[slot] || self.truncated[slot];
-            if ended || k + 1 == self.horizon.steps || next == self.pos {
+            if self.terminated[slot] || self.truncated[slot] || next == self.pos {
                 break;
             }
             discount *= self.horizon.gamma;
             slot = next;
+            reward += discount * self.rewards[slot];
         }
         (slot, reward, discount)
     }
@@ -377,6 +380,7 @@ impl ReplayBuffer {
     /// shrinks): a resumed run may be asked for more steps than the first one planned.
     pub fn resized(&self, capacity: usize) -> Result<Self> {
         let mut out = Self::new(capacity, self.obs_size, self.action_size)?;
+        out.horizon = self.horizon;
         let oldest = self.oldest();
         for k in 0..self.len {
             let t = self.transition((oldest + k) % self.capacity);
@@ -505,14 +509,25 @@ mod tests {
             gamma: 0.5,
         });
         let rows = rows_by_first(&b);
-        let sums: Vec<(f32, f32)> = rows.iter().map(|r| (r.0, r.1)).collect();
-        assert_eq!(sums, [(3.0, 5.0), (4.0, 6.5), (5.0, 8.0), (6.0, 6.0)]);
+        let expect = [
+            (3.0, 3.0 + 0.5 * 4.0, 4.0, 0.0, 0.5),
+            (4.0, 4.0 + 0.5 * 5.0, 5.0, 0.0, 0.5),
+            (5.0, 5.0 + 0.5 * 6.0, 6.0, 0.0, 0.5),
+            (6.0, 6.0, 6.0, 0.0, 1.0),
+        ];
+        assert_eq!(rows, expect);
         // A resumed run starts a new episode after the newest stored transition.
         b.cut_episode();
         push(&mut b, 7.0, false, false);
         let rows = rows_by_first(&b);
-        assert_eq!((rows[2].0, rows[2].1), (6.0, 6.0));
-        assert_eq!((rows[1].0, rows[1].1), (5.0, 5.0 + 0.5 * 6.0));
+        assert_eq!(rows[2], (6.0, 6.0, 6.0, 0.0, 1.0));
+        assert_eq!(rows[1], (5.0, 5.0 + 0.5 * 6.0, 6.0, 0.0, 0.5));
+        // A copy keeps the horizon; a cut leaves a terminal slot as it was.
+        assert_eq!(rows_by_first(&b.resized(8).unwrap()), rows);
+        push(&mut b, 8.0, true, false);
+        b.cut_episode();
+        let newest = b.transition(3).unwrap();
+        assert!(newest.terminated && !newest.truncated);
     }
 
     #[test]

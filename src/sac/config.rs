@@ -105,7 +105,7 @@ impl Default for SacConfig {
 /// size beyond them would exhaust memory or abort the process rather than fail).
 pub const MAX_BATCH_SIZE: usize = 16_384;
 pub const MAX_GRADIENT_STEPS: usize = 1_000;
-/// Longest n-step horizon (an episode of the arms lasts at most 200 steps).
+/// Longest n-step horizon (the shipped episodes last at most 200 learning steps).
 pub const MAX_N_STEP: usize = 200;
 pub const MAX_LAYER_WIDTH: usize = 4_096;
 pub const MAX_HIDDEN_LAYERS: usize = 8;
