@@ -6,7 +6,9 @@
 //!
 //! Positions come from the observation's goal error, so they are exact only on a task without
 //! hole-position error (configs/task-paper.toml). Chunks count from the oldest transition the
-//! buffer still holds (a run's buffer holds all of its steps up to `buffer_size`).
+//! buffer still holds (a run's buffer holds all of its steps up to `buffer_size`). A timeout is
+//! an episode truncated at `max_steps`; a resumed run also truncates the episode it stopped in
+//! (`ReplayBuffer::cut_episode`), which is not counted.
 //!
 //! cargo run --release --example exploration_probe -- TASK.toml RUN.buffer CHUNK [MODEL.mpk]
 
@@ -89,8 +91,26 @@ fn transitions(buffer: &ReplayBuffer, from: usize, to: usize) -> Vec<Transition<
         .collect()
 }
 
+/// For each stored transition in step order: does an episode time out there? A truncated row
+/// is a timeout when its episode ran `max_steps` transitions; a resume's cut is shorter.
+fn timeouts(buffer: &ReplayBuffer, max_steps: usize) -> Vec<bool> {
+    let mut steps = 0;
+    transitions(buffer, 0, buffer.len())
+        .iter()
+        .map(|t| {
+            steps += 1;
+            let timeout = t.truncated && steps == max_steps;
+            if t.terminated || t.truncated {
+                steps = 0;
+            }
+            timeout
+        })
+        .collect()
+}
+
 fn print_chunks(task: &TaskConfig, buffer: &ReplayBuffer, chunk: usize) {
     let gap = task.hole.clearance / 2.0;
+    let timed_out = timeouts(buffer, task.reward.max_steps);
     println!(
         "| steps | episodes | successes | collisions | timeouts | at the face % | closest to the axis there (mm) | at the face within the gap % | deepest tip within 1 mm of the axis (mm) | mean force at the face (N) |"
     );
@@ -100,7 +120,10 @@ fn print_chunks(task: &TaskConfig, buffer: &ReplayBuffer, chunk: usize) {
         let ends = |f: &dyn Fn(&Transition) -> bool| rows.iter().filter(|t| f(t)).count();
         let successes = ends(&|t| t.terminated && t.reward > SUCCESS_REWARD);
         let collisions = ends(&|t| t.terminated && t.reward <= SUCCESS_REWARD);
-        let timeouts = ends(&|t| t.truncated);
+        let timeouts = timed_out[from..from + rows.len()]
+            .iter()
+            .filter(|&&t| t)
+            .count();
         let face: Vec<Seen> = rows
             .iter()
             .map(|t| seen(task, t.obs))

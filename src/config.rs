@@ -324,6 +324,11 @@ pub struct PhysicsConfig {
     pub servo_stiffness: f64,
     /// Scale of every joint servo's damping kv (1 = the arm's own MJCF).
     pub servo_damping: f64,
+    /// The arm's servo-rate reflex (N; 0 = off): at the first physics step of a control tick
+    /// whose contact force exceeds it, the joint targets hold the joints where they are for the
+    /// rest of the tick, as a real arm's collision reflex acts between two commands.
+    #[serde(default)]
+    pub reflex_force: f64,
 }
 
 impl PhysicsConfig {
@@ -572,6 +577,10 @@ impl TaskConfig {
         )?;
         pos(self.physics.servo_stiffness, "physics.servo_stiffness")?;
         pos(self.physics.servo_damping, "physics.servo_damping")?;
+        let reflex = self.physics.reflex_force;
+        check(reflex.is_finite() && reflex >= 0.0, path, || {
+            format!("physics.reflex_force = {reflex} must be ≥ 0 (0 = off)")
+        })?;
         Ok(())
     }
 

@@ -2,7 +2,7 @@
 //! `pegrl` binary, must exit with code 2 and print one line that names the bad value. The
 //! config cases are generated from the shipped `configs/task.toml` and `configs/sac.toml`:
 //! every float set to NaN and to infinity, every bounded integer set to 10^12, every key
-//! removed (task: no defaults but the optional, commented-out `reward.step_cost`) and an unknown key added to every table; likewise for the
+//! removed (task: no defaults but the optional, commented-out `reward.step_cost` and `physics.reflex_force`) and an unknown key added to every table; likewise for the
 //! shipped recipe `configs/recipes/ur5e.toml` (every key required).
 
 use std::path::{Path, PathBuf};
@@ -155,8 +155,8 @@ fn generated(
             );
         }
     }
-    // Every key of configs/task.toml (arrays whole) removed: each is required (the one
-    // optional key, `reward.step_cost`, is commented out there).
+    // Every key of configs/task.toml (arrays whole) removed: each is required (the optional
+    // keys, `reward.step_cost` and `physics.reflex_force`, are commented out there).
     let keys: std::collections::BTreeSet<String> = leaves(&base)
         .into_iter()
         .map(|(k, _)| k.split('[').next().unwrap().to_string())
@@ -507,6 +507,12 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         "reward.step_cost",
         f(-0.1),
         "reward.step_cost = -0.1 must be ≥ 0",
+        &mut cases,
+    );
+    task_case(
+        "physics.reflex_force",
+        f(-1.0),
+        "physics.reflex_force = -1 must be ≥ 0",
         &mut cases,
     );
     task_case(

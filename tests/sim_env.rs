@@ -431,3 +431,41 @@ fn a_force_collision_stops_the_arm_at_the_tick_that_crossed_the_limit() {
     }
     panic!("pressing 20 mm into the face never passed the force limit");
 }
+
+/// The largest force of pressing the tip full down onto the face 15 mm off the axis (pure
+/// position control) for `steps` learning steps, the force limit lifted so nothing ends it.
+fn press_peak(robot: &str, reflex_force: f64, steps: usize) -> f64 {
+    let mut task = task();
+    task.reward.force_limit = 1e4;
+    task.physics.reflex_force = reflex_force;
+    // A 10 mm step: pressed that far into the face, the servos push well over 100 N.
+    task.controller.delta = [0.01; 3];
+    let mut e = PegInHoleEnv::by_name(robot, task).unwrap();
+    e.reset_eval(0).unwrap();
+    assert_eq!(hold(&mut e, Vector3::new(0.015, 0.0, 0.003), 20), None);
+    let mut peak: f64 = 0.0;
+    for _ in 0..steps {
+        // Full down, full motion gain, no force term (Kp_f = 0).
+        let s = e.step(&[0.0, 0.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0]);
+        assert_eq!(s.outcome, None);
+        peak = peak.max(f64::from(s.peak_force));
+    }
+    peak
+}
+
+/// The servo-rate reflex holds the joints within the control tick that a push crosses it, so
+/// a press that reaches well over 100 N without it stays below 100 N: the arm's momentum and
+/// the next tick's command still press past the reflex force itself.
+#[test]
+fn the_reflex_caps_a_hard_press_that_the_tick_rate_cannot() {
+    for robot in ["ur5e", "panda"] {
+        let free = press_peak(robot, 0.0, 10);
+        let capped = press_peak(robot, 20.0, 10);
+        eprintln!("{robot}: peak {free:.1} N without the reflex, {capped:.1} N with it at 20 N");
+        assert!(free > 100.0, "{robot}: the press only reached {free:.1} N");
+        assert!(
+            capped < 100.0 && capped < free / 3.0,
+            "{robot}: {capped:.1} N with a 20 N reflex, {free:.1} N without"
+        );
+    }
+}

@@ -306,9 +306,17 @@ impl PegInHoleEnv {
         let mut f_sum = Vector3::zeros();
         let mut t_sum = Vector3::zeros();
         let mut robot_contact = false;
+        let reflex = self.task.physics.reflex_force;
+        let mut held = false;
         for _ in 0..n {
             self.physics.step();
             let (f, t) = self.physics.ft_world();
+            if reflex > 0.0 && !held && (f - self.force_tare).norm() > reflex {
+                // Faster than any per-tick command: the joints stop where they are.
+                let q = self.physics.joint_positions();
+                self.physics.set_targets(&q);
+                held = true;
+            }
             f_sum += f;
             t_sum += t;
             robot_contact |= self.physics.robot_in_contact();
