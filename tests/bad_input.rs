@@ -2,8 +2,9 @@
 //! `pegrl` binary, must exit with code 2 and print one line that names the bad value. The
 //! config cases are generated from the shipped `configs/task.toml` and `configs/sac.toml`:
 //! every float set to NaN and to infinity, every bounded integer set to 10^12, every key
-//! removed (task: no defaults but the optional, commented-out `reward.step_cost` and `physics.reflex_force`) and an unknown key added to every table; likewise for the
-//! shipped recipe `configs/recipes/ur5e.toml` (every key required).
+//! removed (task: no defaults but the optional, commented-out `reward.step_cost` and
+//! `physics.reflex_force`) and an unknown key added to every table; likewise for the shipped
+//! recipe `configs/recipes/ur5e.toml` (every key required).
 
 use std::path::{Path, PathBuf};
 
