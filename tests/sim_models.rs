@@ -68,3 +68,39 @@ fn models_compile_and_hold_home_for_a_second_without_warnings() {
         );
     }
 }
+
+/// The peg's cylinder against one wall box of the hole, at the pose (to the last digit) of a
+/// 3,000 N spike recorded deep in the hole: the peg 0.5 mm off the axis, touching the wall.
+/// MuJoCo's native CCD with multi-contact reports a 20 mm penetration there; the scene's flags
+/// report the touch it is.
+#[test]
+fn a_peg_touching_a_wall_box_gets_no_phantom_penetration() {
+    use mujoco_rs::prelude::*;
+    use pegrl::sim::scene::COLLISION_FLAGS;
+    let deepest = |flags: &str| -> f64 {
+        let xml = format!(
+            r#"<mujoco><option><flag {flags}/></option><worldbody>
+<geom type="box" size="0.01 0.004015401176415573 0.015" pos="0.43550431098567577 0.11449568901432423 0.065" quat="0.3826834323650899 0.0 0.0 0.9238795325112867"/>
+<body pos="0.44963669967896264 0.10034134976798521 0.10252514956343611" quat="-9.938934567246593e-05 -0.6906354258289373 0.7232030823251502 2.0669842578638376e-05">
+<freejoint/><geom type="cylinder" size="0.01 0.039875"/></body></worldbody></mujoco>"#
+        );
+        let model = MjModel::from_xml_string(&xml).unwrap();
+        let mut data = MjData::new(&model);
+        data.forward();
+        assert!(
+            !data.contact().is_empty(),
+            "{flags}: the peg touches the wall"
+        );
+        data.contact().iter().map(|c| c.dist).fold(0.0, f64::min)
+    };
+    let native = deepest(r#"multiccd="enable""#);
+    assert!(
+        native < -0.019,
+        "the pose reproduces the phantom: {native} m"
+    );
+    let scene = deepest(COLLISION_FLAGS);
+    assert!(
+        scene > -1e-6,
+        "{COLLISION_FLAGS}: deepest contact {scene} m"
+    );
+}

@@ -70,6 +70,13 @@ const HOLE_RGBA: &str = "0.25 0.5 0.95 1";
 pub const CUTAWAY_GROUP: usize = 3;
 const TABLE_RGBA: &str = "0.6 0.5 0.4 1";
 
+/// The scene's collision flags. Multi-contact CCD gives the peg's side a line of contacts on a
+/// wall box, so it can tilt and jam as a real peg does. MuJoCo's native CCD (its default) with
+/// multi-contact reports a phantom 20 mm penetration for a cylinder that touches a box's face at
+/// some orientations: a 3,000 N spike within one physics step, deep in the hole
+/// (docs/experiments.md, 2026-12-17). libccd's MPR with the same multi-contact does not.
+pub const COLLISION_FLAGS: &str = r#"multiccd="enable" nativeccd="disable""#;
+
 /// Radius of the rounded bottom edge of the peg (m): a 0.25 mm fillet.
 pub const PEG_EDGE_RADIUS: f64 = 0.00025;
 /// Number of spheres that model the rounded bottom edge.
@@ -261,7 +268,7 @@ pub fn compose(robot_xml: &str, profile: &RobotProfile, task: &TaskConfig) -> Re
   <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.1 0.12 0.16" width="64" height="384"/>
 </asset>
 <option timestep="{ts}" integrator="implicitfast" cone="elliptic" impratio="{imp}">
-  <flag multiccd="enable"/>
+  <flag {COLLISION_FLAGS}/>
 </option>
 <sensor>
   <force name="{FT_FORCE_SENSOR}" site="{FT_SITE}"/>
