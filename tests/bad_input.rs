@@ -2,7 +2,7 @@
 //! `pegrl` binary, must exit with code 2 and print one line that names the bad value. The
 //! config cases are generated from the shipped `configs/task.toml` and `configs/sac.toml`:
 //! every float set to NaN and to infinity, every bounded integer set to 10^12, every key
-//! removed (task: no defaults but the optional, commented-out `reward.step_cost` and
+//! removed (task: no defaults but the optional `reward.step_cost` and
 //! `physics.reflex_force`) and an unknown key added to every table; likewise for the shipped
 //! recipe `configs/recipes/ur5e.toml` (every key required).
 
@@ -156,11 +156,12 @@ fn generated(
             );
         }
     }
-    // Every key of configs/task.toml (arrays whole) removed: each is required (the optional
-    // keys, `reward.step_cost` and `physics.reflex_force`, are commented out there).
+    // Every key of configs/task.toml (arrays whole) removed: each is required but the
+    // optional `reward.step_cost` (commented out there) and `physics.reflex_force`.
     let keys: std::collections::BTreeSet<String> = leaves(&base)
         .into_iter()
         .map(|(k, _)| k.split('[').next().unwrap().to_string())
+        .filter(|k| k != "physics.reflex_force")
         .collect();
     for key in keys.iter().filter(|_| require_all) {
         let leaf = key.rsplit('.').next().unwrap();

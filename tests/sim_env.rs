@@ -395,6 +395,9 @@ fn fixed_starts_take_the_tasks_hole_position_error() {
 #[test]
 fn a_force_collision_stops_the_arm_at_the_tick_that_crossed_the_limit() {
     let mut task = task();
+    // The protective stop alone: the cell's reflex would hold this press below the limit
+    // (its own test is below).
+    task.physics.reflex_force = 0.0;
     task.physics.ticks_per_step = 12;
     // A full-down action holds about (contact stiffness × delta): 42 N at 4 mm, more at 10.
     task.controller.delta = [0.01; 3];
