@@ -119,6 +119,8 @@ const BOUNDED_TASK: [&str; 4] = [
 ];
 const BOUNDED_SAC: [&str; 4] = ["buffer_size", "batch_size", "gradient_steps", "n_step"];
 const BOUNDED_RECIPE: [&str; 1] = ["demo_episodes"];
+/// Task keys with a default (absent = off); removing one is not bad input.
+const OPTIONAL_TASK_KEYS: [&str; 2] = ["reward.step_cost", "physics.reflex_force"];
 
 /// Cases generated from one shipped config; `command` runs a file in place of it.
 fn generated(
@@ -156,12 +158,11 @@ fn generated(
             );
         }
     }
-    // Every key of configs/task.toml (arrays whole) removed: each is required but the
-    // optional `reward.step_cost` (commented out there) and `physics.reflex_force`.
+    // Every key of configs/task.toml (arrays whole) removed: each is required but the optional.
     let keys: std::collections::BTreeSet<String> = leaves(&base)
         .into_iter()
         .map(|(k, _)| k.split('[').next().unwrap().to_string())
-        .filter(|k| k != "physics.reflex_force")
+        .filter(|k| !OPTIONAL_TASK_KEYS.contains(&k.as_str()))
         .collect();
     for key in keys.iter().filter(|_| require_all) {
         let leaf = key.rsplit('.').next().unwrap();
