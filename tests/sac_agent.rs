@@ -465,7 +465,7 @@ fn averaging_leaves_the_recorded_trajectory_unchanged() {
 }
 
 /// A loaded agent that starts averaging (fine-tuning with `policy_average_tau` > 0) starts
-/// the average at its policy; turning averaging off drops it.
+/// the average at its policy; turning averaging off makes the average the actor.
 #[test]
 fn averaging_switched_on_starts_at_the_loaded_policy() {
     let mut agent = SacAgent::<Backend>::new(small_config(), 5, 2, 3, &Default::default()).unwrap();
@@ -474,8 +474,18 @@ fn averaging_switched_on_starts_at_the_loaded_policy() {
     agent.set_learning_config(averaging_config(0.01)).unwrap();
     let obs = [0.3, 0.2, -0.1, 0.0, 0.5];
     assert_eq!(agent.act(&obs, true), agent.act_online_mean(&obs));
+    agent.update(&random_batch(5, 2, 64, 5));
+    let deterministic = agent.act(&obs, true);
+    assert_ne!(
+        deterministic,
+        agent.act_online_mean(&obs),
+        "the average lags"
+    );
+    // Switched off, the agent goes on from the policy it was evaluated by: the average.
     agent.set_learning_config(small_config()).unwrap();
     assert!(agent.average_actor().is_none());
+    assert_eq!(agent.act(&obs, true), deterministic);
+    assert_eq!(agent.act_online_mean(&obs), deterministic);
     let bad = SacConfig {
         policy_average_tau: 1.5,
         ..small_config()

@@ -255,10 +255,16 @@ impl<B: AutodiffBackend> SacAgent<B> {
             self.config = config;
         }
         // A fine-tune's average starts from the loaded policy (its own average if it had one).
-        match (averaging, self.average.is_some()) {
-            (true, false) => self.average = Some(self.actor.valid()),
-            (false, true) => self.average = None,
-            _ => {}
+        // One that does not average starts from the loaded deterministic policy, which for an
+        // averaging checkpoint is its average, not the online actor.
+        match (averaging, self.average.take()) {
+            (true, None) => self.average = Some(self.actor.valid()),
+            (true, Some(average)) => self.average = Some(average),
+            (false, Some(average)) => {
+                self.actor = Slot::new(Actor::from_inner(average));
+                self.policy = None;
+            }
+            (false, None) => {}
         }
         Ok(())
     }
