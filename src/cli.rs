@@ -302,6 +302,10 @@ pub struct RobustnessArgs {
     /// Folder of the agents (ur5e.mpk, panda.mpk, panda_from_ur5e.mpk).
     #[arg(long, default_value = "checkpoints")]
     pub checkpoints: PathBuf,
+    /// Only these agents (comma-separated: ur5e, panda, panda_from_ur5e), with both searches
+    /// on their arms; only their files need exist [default: all three].
+    #[arg(long, value_delimiter = ',')]
+    pub agents: Vec<String>,
     /// Nominal task the variants change [default: configs/task.toml].
     #[arg(long)]
     pub task: Option<PathBuf>,
@@ -637,7 +641,7 @@ fn run_robustness(a: &RobustnessArgs) -> Result<()> {
     if a.threads == 0 || a.threads > 64 {
         bail!("--threads {} must be in 1..=64", a.threads);
     }
-    let contenders = robustness::contenders(&a.checkpoints);
+    let contenders = robustness::contenders(&a.checkpoints, &a.agents)?;
     for c in contenders.iter().filter_map(|c| c.model.as_ref()) {
         scenarios::load_agent(c)?;
     }

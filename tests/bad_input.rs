@@ -402,6 +402,10 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "--threads must be 1 or 2, got 0",
         ),
         case(
+            &["robustness", "--agents", "ur5e,kuka"],
+            "no shipped agent named 'kuka' (one of ur5e, panda, panda_from_ur5e)",
+        ),
+        case(
             &["study", "--robustness"],
             "--robustness and --variants report on finished runs; they need --collect",
         ),

@@ -125,3 +125,52 @@ fn shipped_ur5e_policy_inserts_where_the_hole_has_moved() {
     assert!(r.successes >= STARTS - 1, "{:?}", r.outcomes);
     assert!(r.max_peak_force <= 100.0, "peak {:.1} N", r.max_peak_force);
 }
+
+/// `pegrl robustness --agents ur5e` over a folder that holds only the UR5e agent: the agent
+/// and both searches on the UR5e, no Panda rows, on a variant of three fresh starts.
+#[test]
+fn robustness_of_one_agent_needs_only_its_file() {
+    use crate::cli_support::{pegrl, stderr, tmp_dir};
+
+    let dir = tmp_dir("robustness-agents");
+    let folder = dir.join("agents");
+    std::fs::create_dir_all(&folder).unwrap();
+    let shipped = project_root().join("checkpoints");
+    std::fs::copy(
+        shipped.join(scenarios::UR5E_MODEL),
+        folder.join(scenarios::UR5E_MODEL),
+    )
+    .unwrap();
+    let variants = dir.join("variants.toml");
+    std::fs::write(
+        &variants,
+        "[[variant]]\nname = \"three fresh\"\nstarts = { sample = { count = 3, seed = 5 } }\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = pegrl()
+        .args(["robustness", "--agents", "ur5e", "--threads", "1"])
+        .arg("--variants")
+        .arg(&variants)
+        .arg("--checkpoints")
+        .arg(&folder)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("robustness.json")).unwrap())
+            .unwrap();
+    let labels: Vec<&str> = json["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["contender"].as_str().unwrap())
+        .collect();
+    assert_eq!(labels, ["UR5e agent", "spiral, UR5e", "moment, UR5e"]);
+    for cell in json["cells"].as_array().unwrap() {
+        assert_eq!(cell["report"]["episodes"], 3, "{cell}");
+        assert_eq!(cell["robot"], "ur5e");
+    }
+}

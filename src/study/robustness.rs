@@ -153,8 +153,19 @@ pub struct Contender {
     pub script: Option<ScriptParams>,
 }
 
-/// The shipped agents on the arm each was made for, and both searches on both arms.
-pub fn contenders(checkpoints: &Path) -> Vec<Contender> {
+/// The shipped agents' names (`--agents`): their checkpoint files without `.mpk`.
+pub const AGENT_NAMES: [&str; 3] = ["ur5e", "panda", "panda_from_ur5e"];
+
+/// The named shipped agents (all three when `agents` is empty) on the arm each was made
+/// for, then both searches on every arm those agents use.
+pub fn contenders(checkpoints: &Path, agents: &[String]) -> Result<Vec<Contender>> {
+    if let Some(bad) = agents.iter().find(|a| !AGENT_NAMES.contains(&a.as_str())) {
+        return Err(Error::Invalid(format!(
+            "no shipped agent named '{bad}' (one of {})",
+            AGENT_NAMES.join(", ")
+        )));
+    }
+    let wanted = |name: &str| agents.is_empty() || agents.iter().any(|a| a == name);
     let agent = |label: &str, robot: &str, file: &str| Contender {
         label: label.into(),
         robot: robot.into(),
@@ -167,15 +178,23 @@ pub fn contenders(checkpoints: &Path) -> Vec<Contender> {
         model: None,
         script: Some(params),
     };
-    vec![
-        agent("UR5e agent", "ur5e", UR5E_MODEL),
-        script("spiral, UR5e", "ur5e", ScriptParams::spiral()),
-        script("moment, UR5e", "ur5e", ScriptParams::moment()),
-        agent("Panda agent", "panda", PANDA_MODEL),
-        agent("fine-tuned, Panda", "panda", FINETUNED_MODEL),
-        script("spiral, Panda", "panda", ScriptParams::spiral()),
-        script("moment, Panda", "panda", ScriptParams::moment()),
-    ]
+    let mut out = Vec::new();
+    if wanted("ur5e") {
+        out.push(agent("UR5e agent", "ur5e", UR5E_MODEL));
+        out.push(script("spiral, UR5e", "ur5e", ScriptParams::spiral()));
+        out.push(script("moment, UR5e", "ur5e", ScriptParams::moment()));
+    }
+    if wanted("panda") {
+        out.push(agent("Panda agent", "panda", PANDA_MODEL));
+    }
+    if wanted("panda_from_ur5e") {
+        out.push(agent("fine-tuned, Panda", "panda", FINETUNED_MODEL));
+    }
+    if wanted("panda") || wanted("panda_from_ur5e") {
+        out.push(script("spiral, Panda", "panda", ScriptParams::spiral()));
+        out.push(script("moment, Panda", "panda", ScriptParams::moment()));
+    }
+    Ok(out)
 }
 
 /// One cell of the table.
