@@ -833,6 +833,17 @@ fn train_seeds(a: &StudyArgs) -> Result<()> {
 fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
     let task = task_config(&a.task)?;
     let out = a.out.clone().unwrap_or_else(|| dir.to_path_buf());
+    // The variants are checked before the runs are evaluated, so a bad file fails at once.
+    let variants = match a.robustness {
+        true => {
+            let path = a
+                .variants
+                .clone()
+                .unwrap_or_else(|| project_root().join("configs/robustness.toml"));
+            Some(robustness::load_variants(&path, &task)?)
+        }
+        false => None,
+    };
     let runs = collect::collect(dir, &out, &task, a.episodes)?;
     println!(
         "{} runs of {}: report in {}",
@@ -840,13 +851,8 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
         dir.display(),
         out.join("seeds.md").display()
     );
-    if a.robustness {
-        let path = a
-            .variants
-            .clone()
-            .unwrap_or_else(|| project_root().join("configs/robustness.toml"));
-        let variants = robustness::load_variants(&path, &task)?;
-        let contenders = collect::robustness_contenders(dir)?;
+    if let Some(variants) = variants {
+        let contenders = collect::robustness_contenders(&runs);
         let cells = robustness::run(
             &contenders,
             &variants,

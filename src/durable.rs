@@ -211,6 +211,16 @@ impl RunLock {
         })
     }
 
+    /// Who holds the lock at `path` now (`None` when there is no lock file, or only a stale
+    /// one a killed process left). Only reads: a folder without write access is fine.
+    pub fn holder(path: &Path) -> Option<String> {
+        let file = File::open(path).ok()?;
+        match file.try_lock() {
+            Err(std::fs::TryLockError::WouldBlock) => Some(holder_of(path)),
+            _ => None,
+        }
+    }
+
     fn write_pid(&mut self) -> Result<()> {
         self.file
             .set_len(0)
@@ -266,8 +276,16 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("run.mpk"), "{text}");
+        assert_eq!(
+            RunLock::holder(&lock_path),
+            Some(format!("pid {}", std::process::id()))
+        );
         drop(first);
         assert!(!lock_path.exists());
+        assert_eq!(RunLock::holder(&lock_path), None);
+        // A stale lock file (its holder was killed) is held by no one.
+        std::fs::write(&lock_path, "999999\n").unwrap();
+        assert_eq!(RunLock::holder(&lock_path), None);
         RunLock::acquire(&lock_path, &out).unwrap();
     }
 

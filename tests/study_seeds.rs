@@ -191,5 +191,5 @@ fn collect_names_a_folder_without_runs() {
         .output()
         .unwrap();
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("no runs"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no finished runs"), "{}", stderr(&o));
 }

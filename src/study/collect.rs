@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::config::TaskConfig;
+use crate::durable::RunLock;
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::read_meta;
 use crate::sim::scripted::ScriptParams;
@@ -64,13 +65,17 @@ pub struct RunResult {
     pub fine_tuned: bool,
     #[serde(skip)]
     pub curve: TrainingCurve,
+    /// The run's checkpoint (its selected agent is beside it).
+    #[serde(skip)]
+    pub out: PathBuf,
 }
 
 fn other_arm(robot: &str) -> &'static str {
     if robot == "panda" { "ur5e" } else { "panda" }
 }
 
-/// Every run under `dir/seed*/` with a log and both checkpoints, by recipe then seed.
+/// Every finished run under `dir/seed*/` (a log and a checkpoint, and no `pegrl train` holding
+/// its lock), by recipe then seed. A run still training is left out, with a line saying so.
 pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
     let mut runs = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(Error::io_at(dir))? {
@@ -87,14 +92,19 @@ pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
             let csv = file.map_err(Error::io_at(&folder))?.path();
             let out = csv.with_extension("mpk");
             if csv.extension().is_some_and(|e| e == "csv") && out.exists() {
-                let name = csv.file_stem().unwrap_or_default().to_string_lossy().into();
-                runs.push((name, seed, out));
+                let name: String = csv.file_stem().unwrap_or_default().to_string_lossy().into();
+                match RunLock::holder(&out.with_extension("lock")) {
+                    Some(holder) => {
+                        eprintln!("{name} seed {seed}: still training ({holder}); left out")
+                    }
+                    None => runs.push((name, seed, out)),
+                }
             }
         }
     }
     if runs.is_empty() {
         return Err(Error::Invalid(format!(
-            "{}: no runs (expected seed<S>/<name>.csv with <name>.mpk beside it)",
+            "{}: no finished runs (expected seed<S>/<name>.csv with <name>.mpk beside it)",
             dir.display()
         )));
     }
@@ -141,6 +151,7 @@ pub fn evaluate_run(
         min_after_95,
         fine_tuned,
         curve,
+        out: out.to_path_buf(),
     })
 }
 
@@ -335,20 +346,19 @@ pub fn collect(
     Ok(runs)
 }
 
-/// The robustness contenders of a seeds folder: every run's selected agent on its arm
+/// The robustness contenders of collected runs: every run's selected agent on its arm
 /// (labelled `NAME seed S`), then both scripted searches on every arm the runs use.
-pub fn robustness_contenders(dir: &Path) -> Result<Vec<Contender>> {
+pub fn robustness_contenders(runs: &[RunResult]) -> Vec<Contender> {
     let mut contenders = Vec::new();
     let mut arms: Vec<String> = Vec::new();
-    for (name, seed, out) in find_runs(dir)? {
-        let robot = read_meta(&out)?.env_name;
-        if !arms.contains(&robot) {
-            arms.push(robot.clone());
+    for run in runs {
+        if !arms.contains(&run.robot) {
+            arms.push(run.robot.clone());
         }
         contenders.push(Contender {
-            label: format!("{name} seed {seed}"),
-            robot,
-            model: Some(best_path(&out)),
+            label: format!("{} seed {}", run.name, run.seed),
+            robot: run.robot.clone(),
+            model: Some(best_path(&run.out)),
             script: None,
         });
     }
@@ -365,7 +375,7 @@ pub fn robustness_contenders(dir: &Path) -> Result<Vec<Contender>> {
             });
         }
     }
-    Ok(contenders)
+    contenders
 }
 
 /// Per recipe: (step, mean, min, max) of the periodic evaluations across seeds. Evaluations
@@ -420,7 +430,32 @@ mod tests {
             min_after_95: None,
             fine_tuned,
             curve: TrainingCurve::default(),
+            out: PathBuf::from(format!("seed{seed}/{name}.mpk")),
         }
+    }
+
+    /// A run whose lock a `pegrl train` holds is still training: the report leaves it out.
+    #[test]
+    fn runs_still_training_are_left_out() {
+        let dir = std::env::temp_dir().join(format!("pegrl-collect-lock-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let seed = dir.join("seed0");
+        std::fs::create_dir_all(&seed).unwrap();
+        for name in ["done", "busy"] {
+            for ext in ["csv", "mpk"] {
+                std::fs::write(seed.join(format!("{name}.{ext}")), "").unwrap();
+            }
+        }
+        // A stale lock file (its holder was killed) does not count as training.
+        std::fs::write(seed.join("done.lock"), "999999\n").unwrap();
+        let busy = seed.join("busy.mpk");
+        let lock = RunLock::acquire(&busy.with_extension("lock"), &busy).unwrap();
+        let names = |runs: Vec<(String, u64, PathBuf)>| -> Vec<String> {
+            runs.into_iter().map(|r| r.0).collect()
+        };
+        assert_eq!(names(find_runs(&dir).unwrap()), ["done"]);
+        drop(lock);
+        assert_eq!(names(find_runs(&dir).unwrap()), ["busy", "done"]);
     }
 
     /// Each fine-tuning seed is set against the scratch run of its own seed; a seed where
