@@ -23,6 +23,8 @@ fn colour(success_pct: f64) -> RGBColor {
     RGBColor(r as u8, g as u8, 70)
 }
 
+const TITLE: &str = "success % per variant and policy (red ≤ 50, yellow 75, green 100)";
+
 /// Column labels longer than this (characters at 13 px) do not fit in one cell.
 const HEAD_CHARS: usize = 16;
 
@@ -69,7 +71,11 @@ pub fn success_heatmap(
 ) -> Result<()> {
     fonts();
     let (cell_w, cell_h, left, top) = (120i32, 34i32, 230i32, 70i32);
-    let width = (left + cell_w * cols.len() as i32 + 20) as u32;
+    // Wide enough for the title too: a table of one or two policies is narrower than it.
+    let title_font = ("sans-serif", 18).into_font();
+    let title_w = title_font.box_size(TITLE).map_or(600, |(w, _)| w as i32);
+    let width = (left + cell_w * cols.len() as i32).max(20 + title_w) + 20;
+    let width = width as u32;
     let height = (top + cell_h * rows.len() as i32 + 20) as u32;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     let err = |e| plot_error(path, e);
@@ -80,12 +86,8 @@ pub fn success_heatmap(
         TextStyle::from(("sans-serif", 13).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom));
     let side =
         TextStyle::from(("sans-serif", 14).into_font()).pos(Pos::new(HPos::Right, VPos::Center));
-    root.draw(&Text::new(
-        "success % per variant and policy (red ≤ 50, yellow 75, green 100)",
-        (left, 18),
-        ("sans-serif", 18),
-    ))
-    .map_err(err)?;
+    root.draw(&Text::new(TITLE, (20, 18), title_font))
+        .map_err(err)?;
     for (j, c) in cols.iter().enumerate() {
         let x = left + cell_w * j as i32 + cell_w / 2;
         let lines = wrap_words(c, HEAD_CHARS);
@@ -124,7 +126,27 @@ pub fn success_heatmap(
 
 #[cfg(test)]
 mod tests {
-    use super::wrap_words;
+    use super::*;
+
+    /// With one policy the grid is narrower than the title: the image widens to hold it.
+    #[test]
+    fn the_title_fits_a_table_of_one_policy() {
+        let path = std::env::temp_dir().join(format!("pegrl-heatmap-{}.png", std::process::id()));
+        let rows = ["nominal".to_string()];
+        success_heatmap(&path, &rows, &["UR5e agent".to_string()], &[vec![100.0]]).unwrap();
+        let (width, _) = image::image_dimensions(&path).unwrap();
+        fonts();
+        let (title_w, _) = ("sans-serif", 18).into_font().box_size(TITLE).unwrap();
+        assert!(
+            title_w > 230 + 120,
+            "the title ({title_w} px) is wider than one column"
+        );
+        assert!(
+            width >= 20 + title_w + 20,
+            "{width} px wide, title {title_w} px"
+        );
+        let _ = std::fs::remove_file(&path);
+    }
 
     #[test]
     fn labels_wrap_between_words_and_after_underscores() {
