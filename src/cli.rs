@@ -834,15 +834,14 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
     let task = task_config(&a.task)?;
     let out = a.out.clone().unwrap_or_else(|| dir.to_path_buf());
     // The variants are checked before the runs are evaluated, so a bad file fails at once.
-    let variants = match a.robustness {
-        true => {
-            let path = a
-                .variants
-                .clone()
-                .unwrap_or_else(|| project_root().join("configs/robustness.toml"));
-            Some(robustness::load_variants(&path, &task)?)
-        }
-        false => None,
+    let variants = if a.robustness {
+        let path = a
+            .variants
+            .clone()
+            .unwrap_or_else(|| project_root().join("configs/robustness.toml"));
+        Some(robustness::load_variants(&path, &task)?)
+    } else {
+        None
     };
     let runs = collect::collect(dir, &out, &task, a.episodes)?;
     println!(

@@ -12,10 +12,9 @@ use crate::config::TaskConfig;
 use crate::durable::RunLock;
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::read_meta;
-use crate::sim::scripted::ScriptParams;
 use crate::study::eval::EvalReport;
 use crate::study::plots::{self, SeedBand, TrainingCurve, read_training_csv};
-use crate::study::robustness::Contender;
+use crate::study::robustness::{Contender, searches};
 use crate::study::scenarios::evaluate_model;
 use crate::study::stats::wilson_interval;
 use crate::study::train::best_path;
@@ -363,17 +362,7 @@ pub fn robustness_contenders(runs: &[RunResult]) -> Vec<Contender> {
         });
     }
     for robot in arms {
-        for (label, params) in [
-            ("spiral", ScriptParams::spiral()),
-            ("moment", ScriptParams::moment()),
-        ] {
-            contenders.push(Contender {
-                label: format!("{label}, {robot}"),
-                robot: robot.clone(),
-                model: None,
-                script: Some(params),
-            });
-        }
+        contenders.extend(searches(&robot, &robot));
     }
     contenders
 }

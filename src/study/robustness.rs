@@ -153,6 +153,20 @@ pub struct Contender {
     pub script: Option<ScriptParams>,
 }
 
+/// Both scripted searches on `robot`, labelled `spiral, ARM` and `moment, ARM`.
+pub fn searches(robot: &str, arm: &str) -> [Contender; 2] {
+    [
+        ("spiral", ScriptParams::spiral()),
+        ("moment", ScriptParams::moment()),
+    ]
+    .map(|(name, params)| Contender {
+        label: format!("{name}, {arm}"),
+        robot: robot.into(),
+        model: None,
+        script: Some(params),
+    })
+}
+
 /// The shipped agents' names (`--agents`): their checkpoint files without `.mpk`.
 pub const AGENT_NAMES: [&str; 3] = ["ur5e", "panda", "panda_from_ur5e"];
 
@@ -172,17 +186,10 @@ pub fn contenders(checkpoints: &Path, agents: &[String]) -> Result<Vec<Contender
         model: Some(checkpoints.join(file)),
         script: None,
     };
-    let script = |label: &str, robot: &str, params: ScriptParams| Contender {
-        label: label.into(),
-        robot: robot.into(),
-        model: None,
-        script: Some(params),
-    };
     let mut out = Vec::new();
     if wanted("ur5e") {
         out.push(agent("UR5e agent", "ur5e", UR5E_MODEL));
-        out.push(script("spiral, UR5e", "ur5e", ScriptParams::spiral()));
-        out.push(script("moment, UR5e", "ur5e", ScriptParams::moment()));
+        out.extend(searches("ur5e", "UR5e"));
     }
     if wanted("panda") {
         out.push(agent("Panda agent", "panda", PANDA_MODEL));
@@ -191,8 +198,7 @@ pub fn contenders(checkpoints: &Path, agents: &[String]) -> Result<Vec<Contender
         out.push(agent("fine-tuned, Panda", "panda", FINETUNED_MODEL));
     }
     if wanted("panda") || wanted("panda_from_ur5e") {
-        out.push(script("spiral, Panda", "panda", ScriptParams::spiral()));
-        out.push(script("moment, Panda", "panda", ScriptParams::moment()));
+        out.extend(searches("panda", "Panda"));
     }
     Ok(out)
 }
