@@ -102,6 +102,10 @@ pub struct TrainArgs {
     /// Fixed starts per periodic evaluation.
     #[arg(long)]
     pub eval_episodes: Option<usize>,
+    /// Training-distribution starts per validation, the pick of `<out>.best.mpk`
+    /// (default: --eval-episodes).
+    #[arg(long)]
+    pub validation_episodes: Option<usize>,
     /// Checkpoint every N steps.
     #[arg(long)]
     pub checkpoint_every: Option<u64>,
@@ -411,6 +415,7 @@ fn recipe_of(args: &TrainArgs) -> Result<Recipe> {
     r.seed = args.seed.unwrap_or(r.seed);
     r.eval_every = args.eval_every.unwrap_or(r.eval_every);
     r.eval_episodes = args.eval_episodes.unwrap_or(r.eval_episodes);
+    r.validation_episodes = args.validation_episodes.or(r.validation_episodes);
     r.checkpoint_every = args.checkpoint_every.unwrap_or(r.checkpoint_every);
     r.demonstrator = args.demonstrator.map_or(r.demonstrator, Into::into);
     r.demo_episodes = args.demos.unwrap_or(r.demo_episodes);

@@ -305,6 +305,10 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             names: "eval_episodes 101".into(),
         },
         Case {
+            args: train(&["--validation-episodes", "0"], &out("a.mpk")),
+            names: "validation_episodes 0 must be in 1..=10000".into(),
+        },
+        Case {
             args: train(&["--init", &folder], &out("a.mpk")),
             names: "folder.mpk is a folder".into(),
         },
@@ -450,6 +454,11 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "demo_noise",
             toml::Value::Float(2.0),
             "demo_noise = 2 must be in [0, 1]",
+        ),
+        (
+            "validation_episodes",
+            toml::Value::Integer(20_000),
+            "validation_episodes = 20000 must be in 1..=10000",
         ),
     ] {
         let p = write(

@@ -376,6 +376,38 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
     assert_ne!(test.returns, val.returns);
 }
 
+/// `validation_episodes` sets the validation's size apart from the evaluation's: the logged
+/// validation of the kept agent is its return on that many validation starts.
+#[test]
+fn validation_runs_its_own_number_of_starts() {
+    let dir = tmp_dir("validation-episodes");
+    let out = dir.join("run.mpk");
+    let mut env = Pendulum::new(3);
+    let mut opts = TrainOptions::new(400, 5);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_every = 200;
+    opts.eval_episodes = 2;
+    opts.validation_episodes = Some(5);
+    opts.keep_best = true;
+    train(&mut env, &tiny(), &opts).unwrap();
+    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    let logged = csv.lines().find(|l| l.starts_with("valid,200,")).unwrap();
+    let logged_return = logged.rsplit(',').next().unwrap().to_string();
+    // Pendulum never succeeds: every validation ties and the agent of step 200 is kept.
+    let best = pegrl::study::train::best_path(&out);
+    let (mut agent, _) =
+        SacAgent::<Backend>::load(&best, &Default::default(), &LoadOptions::default()).unwrap();
+    let mut policy = |o: &[f32]| agent.act(o, true);
+    let seed = pegrl::study::train::VALIDATION_SEED;
+    let mut mean_return = |episodes| {
+        let r = pegrl::study::eval::validate(&mut env, &mut policy, episodes, seed).unwrap();
+        format!("{:.4}", r.mean_return)
+    };
+    assert_eq!(mean_return(5), logged_return, "{logged}");
+    assert_ne!(mean_return(2), logged_return, "{logged}");
+}
+
 /// `n_step` reaches the learner: on one seed, three-step targets give other critic losses than
 /// one-step ones, and they learn Pendulum (RL Zoo config) as the one-step targets do.
 #[test]

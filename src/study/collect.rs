@@ -58,6 +58,11 @@ pub struct RunResult {
     pub other_arm: AgentFigures,
     /// First periodic evaluation at ≥ 95 % success (env step).
     pub first_95: Option<f64>,
+    /// First periodic evaluation at ≥ 95 % once the actor learns, i.e. after the critic-only
+    /// phase of a fine-tuning (`critic_only_until`); `first_95` for a run without one. An
+    /// agent that transfers zero-shot reaches 95 % before its actor has taken a step: this is
+    /// when fine-tuning has (re)learned the skill.
+    pub first_95_learning: Option<f64>,
     /// Lowest periodic evaluation after `first_95`, %.
     pub min_after_95: Option<f64>,
     /// The run started from another agent (its recipe has an `init`).
@@ -121,15 +126,18 @@ pub fn evaluate_run(
 ) -> Result<RunResult> {
     let meta = read_meta(out)?;
     let robot = meta.env_name.clone();
-    let fine_tuned = (meta.recipe.as_deref())
-        .and_then(|r| r.parse::<toml::Table>().ok())
-        .is_some_and(|r| r.contains_key("init"));
+    let recipe = (meta.recipe.as_deref()).and_then(|r| r.parse::<toml::Table>().ok());
+    let fine_tuned = recipe.as_ref().is_some_and(|r| r.contains_key("init"));
+    let critic_only_until = (recipe.as_ref())
+        .and_then(|r| r.get("critic_only_until")?.as_integer())
+        .unwrap_or(0);
     let best = best_path(out);
     let selected = evaluate_model(&robot, &best, episodes, task)?;
     let last = evaluate_model(&robot, out, episodes, task)?;
     let other = evaluate_model(other_arm(&robot), &best, episodes, task)?;
     let curve = read_training_csv(&out.with_extension("csv"), name)?;
     let first_95 = curve.first_reaching(95.0);
+    let first_95_learning = curve.first_reaching_after(95.0, critic_only_until as f64);
     let min_after_95 = first_95.and_then(|from| {
         curve
             .eval_success
@@ -147,6 +155,7 @@ pub fn evaluate_run(
         last: AgentFigures::of(&last),
         other_arm: AgentFigures::of(&other),
         first_95,
+        first_95_learning,
         min_after_95,
         fine_tuned,
         curve,
@@ -209,14 +218,22 @@ pub struct RecipeSpread {
     /// the same arm and seed (the seeds where both reached it), in seed order, and their spread.
     pub first_95_vs_scratch_per_seed: Vec<f64>,
     pub first_95_vs_scratch: Option<Spread>,
+    /// The same with the fine-tuning's first 95 % once its actor learns (`first_95_learning`).
+    pub first_95_learning_vs_scratch_per_seed: Vec<f64>,
+    pub first_95_learning_vs_scratch: Option<Spread>,
 }
 
-/// A fine-tuning run's first 95 % over that of the run from scratch on its arm and seed.
-fn ratio_to_scratch(run: &RunResult, runs: &[RunResult]) -> Option<f64> {
+/// A fine-tuning run's `first` 95 % over the first 95 % of the run from scratch on its arm
+/// and seed.
+fn ratio_to_scratch(
+    run: &RunResult,
+    first: fn(&RunResult) -> Option<f64>,
+    runs: &[RunResult],
+) -> Option<f64> {
     let scratch = runs
         .iter()
         .find(|r| !r.fine_tuned && r.robot == run.robot && r.seed == run.seed)?;
-    Some(run.first_95? / scratch.first_95?)
+    Some(first(run)? / scratch.first_95?)
 }
 
 /// Per recipe, in the order the runs come.
@@ -235,10 +252,14 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 Spread::of(&mine.iter().map(|r| f(r)).collect::<Vec<_>>())
             };
             let first: Vec<f64> = mine.iter().filter_map(|r| r.first_95).collect();
-            let ratios: Vec<f64> = (mine.iter())
-                .filter(|r| r.fine_tuned)
-                .filter_map(|r| ratio_to_scratch(r, runs))
-                .collect();
+            let ratios = |first: fn(&RunResult) -> Option<f64>| -> Vec<f64> {
+                (mine.iter())
+                    .filter(|r| r.fine_tuned)
+                    .filter_map(|r| ratio_to_scratch(r, first, runs))
+                    .collect()
+            };
+            let from_start = ratios(|r| r.first_95);
+            let learning = ratios(|r| r.first_95_learning);
             RecipeSpread {
                 name: name.to_string(),
                 seeds: mine.len(),
@@ -250,8 +271,10 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 first_95: Spread::of(&first),
                 seeds_reaching_95: first.len(),
                 min_after_95: mine.iter().filter_map(|r| r.min_after_95).reduce(f64::min),
-                first_95_vs_scratch: Spread::of(&ratios),
-                first_95_vs_scratch_per_seed: ratios,
+                first_95_vs_scratch: Spread::of(&from_start),
+                first_95_vs_scratch_per_seed: from_start,
+                first_95_learning_vs_scratch: Spread::of(&learning),
+                first_95_learning_vs_scratch_per_seed: learning,
             }
         })
         .collect()
@@ -280,13 +303,14 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             r.selected.max_peak_force,
             r.last.success_pct,
             r.other_arm.success_pct,
-            opt(r.first_95, ""),
+            first_95_cell(r),
             opt(r.min_after_95, " %"),
         );
     }
     s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
           the latest first 95 %). For a fine-tuning recipe, its first 95 % over the run from \
-          scratch on the same arm and seed: median (per seed).\n\n\
+          scratch on the same arm and seed: median (per seed); \"learning\" counts a fine-tuning's \
+          first 95 % after its critic-only phase, when its own actor has learned the skill.\n\n\
           | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % | first 95 % vs scratch |\n\
           |---|---|---|---|---|---|---|---|---|---|\n";
     let sp = |v: &Option<Spread>, digits: usize, lowest_is_worst: bool| {
@@ -296,12 +320,14 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
         })
     };
     for r in spreads {
-        let ratio = r.first_95_vs_scratch.map_or("–".into(), |v| {
-            let seeds: Vec<String> = (r.first_95_vs_scratch_per_seed.iter())
-                .map(|x| format!("{x:.2}"))
-                .collect();
-            format!("{:.2} ({})", v.median, seeds.join(", "))
-        });
+        let mut ratio = ratio_cell(&r.first_95_vs_scratch, &r.first_95_vs_scratch_per_seed);
+        if r.first_95_learning_vs_scratch_per_seed != r.first_95_vs_scratch_per_seed {
+            let learning = &r.first_95_learning_vs_scratch;
+            ratio += &format!(
+                "; learning {}",
+                ratio_cell(learning, &r.first_95_learning_vs_scratch_per_seed)
+            );
+        }
         s += &format!(
             "| {} | {} | {} | {} | {} | {} | {} | {} ({}/{}) | {} | {} |\n",
             r.name,
@@ -319,6 +345,24 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
         );
     }
     s
+}
+
+/// `first_95`, and `first_95_learning` beside it when they differ.
+fn first_95_cell(r: &RunResult) -> String {
+    match (r.first_95, r.first_95_learning) {
+        (None, _) => "–".into(),
+        (Some(a), Some(b)) if a != b => format!("{a:.0} (learning {b:.0})"),
+        (Some(a), None) => format!("{a:.0} (learning –)"),
+        (Some(a), _) => format!("{a:.0}"),
+    }
+}
+
+/// The median ratio and the per-seed ones, `0.53 (0.25, 0.80)`.
+fn ratio_cell(spread: &Option<Spread>, per_seed: &[f64]) -> String {
+    spread.map_or("–".into(), |v| {
+        let seeds: Vec<String> = per_seed.iter().map(|x| format!("{x:.2}")).collect();
+        format!("{:.2} ({})", v.median, seeds.join(", "))
+    })
 }
 
 /// Evaluate every run under `dir` and write `seeds.{md,json,png}` into `out`.
@@ -416,6 +460,7 @@ mod tests {
             last: figures.clone(),
             other_arm: figures,
             first_95,
+            first_95_learning: first_95,
             min_after_95: None,
             fine_tuned,
             curve: TrainingCurve::default(),
@@ -465,6 +510,45 @@ mod tests {
         assert_eq!((ratio.min, ratio.max, ratio.median), (0.25, 0.8, 0.525));
         let md = markdown(&runs, &spreads, 100);
         assert!(md.contains("| 0.53 (0.25, 0.80) |"), "{md}");
+    }
+
+    /// A fine-tuning that inserts zero-shot reaches 95 % in its critic-only phase; the report
+    /// also sets its first 95 % once the actor learns against the scratch run.
+    #[test]
+    fn fine_tuning_is_also_counted_once_its_actor_learns() {
+        let mut runs = vec![
+            run("panda", 0, false, Some(40_000.0)),
+            run("panda", 1, false, Some(60_000.0)),
+            run("panda_from_ur5e", 0, true, Some(2_500.0)),
+            run("panda_from_ur5e", 1, true, Some(30_000.0)),
+        ];
+        runs[2].first_95_learning = Some(20_000.0);
+        let spreads = spreads(&runs);
+        assert_eq!(spreads[1].first_95_vs_scratch_per_seed, [0.0625, 0.5]);
+        assert_eq!(spreads[1].first_95_learning_vs_scratch_per_seed, [0.5, 0.5]);
+        let md = markdown(&runs, &spreads, 100);
+        assert!(md.contains("| 2500 (learning 20000) |"), "{md}");
+        assert!(
+            md.contains("| 0.28 (0.06, 0.50); learning 0.50 (0.50, 0.50) |"),
+            "{md}"
+        );
+        // Where the two counts agree, one figure.
+        assert!(
+            md.contains("| 30000 |") && !md.contains("learning 30000"),
+            "{md}"
+        );
+    }
+
+    /// A run's curve: its first 95 % after a step skips evaluations up to that step.
+    #[test]
+    fn first_reaching_after_skips_earlier_evaluations() {
+        let curve = TrainingCurve {
+            eval_success: vec![(2_500.0, 98.0), (10_000.0, 2.0), (12_500.0, 96.0)],
+            ..TrainingCurve::default()
+        };
+        assert_eq!(curve.first_reaching(95.0), Some(2_500.0));
+        assert_eq!(curve.first_reaching_after(95.0, 10_000.0), Some(12_500.0));
+        assert_eq!(curve.first_reaching_after(99.0, 0.0), None);
     }
 
     #[test]

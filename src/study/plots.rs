@@ -229,7 +229,14 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
 impl TrainingCurve {
     /// The first environment step at which the periodic evaluation reached `pct` % success.
     pub fn first_reaching(&self, pct: f64) -> Option<f64> {
-        self.eval_success.iter().find(|p| p.1 >= pct).map(|p| p.0)
+        self.first_reaching_after(pct, f64::NEG_INFINITY)
+    }
+
+    /// The step of the first evaluation after `step` with success ≥ `pct`.
+    pub fn first_reaching_after(&self, pct: f64, step: f64) -> Option<f64> {
+        (self.eval_success.iter())
+            .find(|p| p.0 > step && p.1 >= pct)
+            .map(|p| p.0)
     }
 
     /// The last logged environment step.

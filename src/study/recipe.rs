@@ -15,6 +15,9 @@ use crate::sim::scripted::ScriptParams;
 pub const MAX_DEMO_EPISODES: usize = 1_000;
 /// Upper bound of `demo_noise`, in action units (actions are clipped to [−1, 1]).
 pub const MAX_DEMO_NOISE: f32 = 1.0;
+/// Upper bound of `validation_episodes`: 10,000 episodes take about half an hour on one core
+/// at every periodic evaluation, more than any run would spend.
+pub const MAX_VALIDATION_EPISODES: usize = 10_000;
 
 /// The scripted search whose episodes are the demonstrations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -50,8 +53,13 @@ pub struct Recipe {
     pub seed: u64,
     /// Periodic deterministic evaluation (and validation, for the best agent) every N steps.
     pub eval_every: u64,
-    /// Fixed starts per periodic evaluation, and validation starts.
+    /// Fixed starts per periodic evaluation, and validation starts unless
+    /// `validation_episodes` is given.
     pub eval_episodes: usize,
+    /// Training-distribution starts per validation (the pick of the best agent); absent:
+    /// `eval_episodes`. More starts cost only simulation and make the pick less noisy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation_episodes: Option<usize>,
     /// Checkpoint set every N steps.
     pub checkpoint_every: u64,
     pub demonstrator: Demonstrator,
@@ -77,6 +85,7 @@ impl Default for Recipe {
             seed: 0,
             eval_every: 10_000,
             eval_episodes: 20,
+            validation_episodes: None,
             checkpoint_every: 5_000,
             demonstrator: Demonstrator::Spiral,
             demo_episodes: 50,
@@ -91,6 +100,12 @@ impl Default for Recipe {
 /// Why `demo_episodes` is out of range, if it is (shared by the recipe and the loop's checks).
 pub fn demo_episodes_error(n: usize) -> Option<String> {
     (n > MAX_DEMO_EPISODES).then(|| format!("{n} exceeds its upper bound {MAX_DEMO_EPISODES}"))
+}
+
+/// Why a validation episode count is out of range, if it is.
+pub fn validation_episodes_error(n: usize) -> Option<String> {
+    (!(1..=MAX_VALIDATION_EPISODES).contains(&n))
+        .then(|| format!("{n} must be in 1..={MAX_VALIDATION_EPISODES}"))
 }
 
 /// Why `demo_noise` is out of range, if it is.
@@ -167,6 +182,9 @@ impl Recipe {
         }
         if self.eval_episodes == 0 {
             return Err(bad("eval_episodes = 0 must be at least 1".into()));
+        }
+        if let Some(e) = self.validation_episodes.and_then(validation_episodes_error) {
+            return Err(bad(format!("validation_episodes = {e}")));
         }
         if let Some(e) = demo_episodes_error(self.demo_episodes) {
             return Err(bad(format!("demo_episodes = {e}")));

@@ -28,7 +28,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use super::eval::{EvalReport, evaluate, validate};
-use super::recipe::{Recipe, demo_episodes_error, demo_noise_error};
+use super::recipe::{Recipe, demo_episodes_error, demo_noise_error, validation_episodes_error};
 use super::run_files::{RunFiles, SetState};
 use crate::durable::RunLock;
 use crate::env::{Environment, Outcome, Policy, Step};
@@ -78,7 +78,9 @@ pub struct TrainOptions {
     pub demo_episodes: usize,
     /// Standard deviation of the Gaussian noise added to each demonstrated action component.
     pub demo_noise: f32,
-    /// At each periodic evaluation also run `eval_episodes` validation episodes (fixed
+    /// Validation episodes per periodic evaluation when `keep_best`; `None`: `eval_episodes`.
+    pub validation_episodes: Option<usize>,
+    /// At each periodic evaluation also run validation episodes (fixed
     /// training-distribution starts, not the test starts) and keep the agent that did best
     /// there as `<out>.best.mpk` (success first, then fewer steps). SB3's EvalCallback keeps
     /// a best model the same way; SAC's evaluation success swings by tens of points between
@@ -167,6 +169,7 @@ impl TrainOptions {
             log: None,
             eval_every: recipe.eval_every,
             eval_episodes: recipe.eval_episodes,
+            validation_episodes: recipe.validation_episodes,
             checkpoint_every: recipe.checkpoint_every,
             init: recipe.init.clone(),
             keep_optimizer: false,
@@ -345,6 +348,9 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
             opts.eval_episodes,
             env.eval_starts()
         )));
+    }
+    if let Some(e) = opts.validation_episodes.and_then(validation_episodes_error) {
+        return Err(Error::Invalid(format!("validation_episodes {e}")));
     }
     if let (Some(init), Some(out)) = (&opts.init, &opts.out)
         && (init == out
@@ -967,7 +973,10 @@ impl<'a> Run<'a> {
         if self.files.is_none() || !self.opts.keep_best {
             return Ok(());
         }
-        let episodes = self.opts.eval_episodes;
+        let episodes = self
+            .opts
+            .validation_episodes
+            .unwrap_or(self.opts.eval_episodes);
         let Some(v) = self.logged_eval("valid", step, sps, |agent| {
             validate(env, &mut Deterministic(agent), episodes, VALIDATION_SEED)
         })?
