@@ -406,6 +406,18 @@ fn validation_runs_its_own_number_of_starts() {
     };
     assert_eq!(mean_return(5), logged_return, "{logged}");
     assert_ne!(mean_return(2), logged_return, "{logged}");
+
+    // Validation leaves the training alone: with two starts the run ends on the same weights.
+    let other = dir.join("other.mpk");
+    opts.out = Some(other.clone());
+    opts.validation_episodes = Some(2);
+    train(&mut env, &tiny(), &opts).unwrap();
+    let weights = |path: &std::path::Path| {
+        let (a, _) =
+            SacAgent::<Backend>::load(path, &Default::default(), &LoadOptions::default()).unwrap();
+        (fingerprint(a.actor()), fingerprint(a.critic()))
+    };
+    assert_eq!(weights(&out), weights(&other));
 }
 
 /// `n_step` reaches the learner: on one seed, three-step targets give other critic losses than
