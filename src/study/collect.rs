@@ -116,6 +116,14 @@ pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
     Ok(runs)
 }
 
+/// The env step up to which a run's recipe (as stored in its checkpoint) updated the critics
+/// only; 0 without one.
+pub fn critic_only_until(recipe: Option<&str>) -> u64 {
+    (recipe.and_then(|r| r.parse::<toml::Table>().ok()))
+        .and_then(|r| r.get("critic_only_until")?.as_integer())
+        .map_or(0, |v| v.max(0) as u64)
+}
+
 /// Evaluate one run on `episodes` fixed starts of `task`.
 pub fn evaluate_run(
     name: &str,
@@ -128,9 +136,7 @@ pub fn evaluate_run(
     let robot = meta.env_name.clone();
     let recipe = (meta.recipe.as_deref()).and_then(|r| r.parse::<toml::Table>().ok());
     let fine_tuned = recipe.as_ref().is_some_and(|r| r.contains_key("init"));
-    let critic_only_until = (recipe.as_ref())
-        .and_then(|r| r.get("critic_only_until")?.as_integer())
-        .unwrap_or(0);
+    let critic_only_until = critic_only_until(meta.recipe.as_deref());
     let best = best_path(out);
     let selected = evaluate_model(&robot, &best, episodes, task)?;
     let last = evaluate_model(&robot, out, episodes, task)?;

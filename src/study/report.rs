@@ -4,6 +4,8 @@
 use std::path::Path;
 
 use crate::error::{Error, Result};
+use crate::sac::checkpoint::read_meta;
+use crate::study::collect::critic_only_until;
 use crate::study::dynamics::ArmResponse;
 use crate::study::plots::{self, ScenarioBar};
 use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, StudyRow, UR5E_MODEL};
@@ -75,7 +77,11 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
     ] {
         let csv = checkpoints.join(file).with_extension("csv");
         if csv.is_file() {
-            curves.push(plots::read_training_csv(&csv, label)?);
+            let recipe = read_meta(&checkpoints.join(file))
+                .ok()
+                .and_then(|m| m.recipe);
+            let actor_from = critic_only_until(recipe.as_deref());
+            curves.push((plots::read_training_csv(&csv, label)?, actor_from));
         } else {
             eprintln!("no training log {} (curve skipped)", csv.display());
         }
@@ -84,6 +90,7 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
     println!("{runs}");
     let runs_md = out.join("training.md");
     std::fs::write(&runs_md, &runs).map_err(io(&runs_md))?;
+    let curves: Vec<plots::TrainingCurve> = curves.into_iter().map(|c| c.0).collect();
     plots::training_curves(&out.join("training_curves.png"), &curves)?;
     eprintln!(
         "wrote {}, {}, scenarios.png and training_curves.png in {}",
@@ -94,23 +101,24 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
     Ok(())
 }
 
-/// Training runs: total steps, first step at which the periodic evaluation reached 95 % and
-/// 99 %, and the last evaluation.
-pub fn training_table(curves: &[plots::TrainingCurve]) -> String {
+/// Training runs, each with the env step up to which only its critics learned: total steps,
+/// first step at which the periodic evaluation reached 95 % and 99 %, the first 95 % once the
+/// actor learns (a fine-tune that transfers zero-shot reaches 95 % before), and the last
+/// evaluation.
+pub fn training_table(curves: &[(plots::TrainingCurve, u64)]) -> String {
     let mut s = String::from(
-        "| run | env steps | first periodic eval ≥ 95 % at step | first ≥ 99 % | last periodic eval success % | steps/s (last segment) |\n|---|---|---|---|---|---|\n",
+        "| run | env steps | first periodic eval ≥ 95 % at step | first ≥ 99 % | first ≥ 95 % once the actor learns | last periodic eval success % | steps/s (last segment) |\n|---|---|---|---|---|---|---|\n",
     );
-    for c in curves {
-        let at = |p: f64| {
-            c.first_reaching(p)
-                .map_or("not reached".to_string(), |v| format!("{v:.0}"))
-        };
+    for (c, actor_from) in curves {
+        let reached = |v: Option<f64>| v.map_or("not reached".to_string(), |v| format!("{v:.0}"));
+        let at = |p: f64| reached(c.first_reaching(p));
         s += &format!(
-            "| {} | {:.0} | {} | {} | {} | {} |\n",
+            "| {} | {:.0} | {} | {} | {} | {} | {} |\n",
             c.label,
             c.last_step(),
             at(95.0),
             at(99.0),
+            reached(c.first_reaching_after(95.0, *actor_from as f64)),
             c.eval_success
                 .last()
                 .map_or("–".into(), |p| format!("{:.0}", p.1)),
@@ -147,4 +155,44 @@ pub fn arms_table(arms: &[ArmResponse]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fine-tune at 95 % in its critic-only phase gets a second count from when its actor
+    /// learns; a run from scratch gets the same figure in both.
+    #[test]
+    fn the_training_table_counts_a_fine_tune_once_its_actor_learns() {
+        let curve = |label: &str, eval_success: Vec<(f64, f64)>| plots::TrainingCurve {
+            label: label.into(),
+            eval_success,
+            ..plots::TrainingCurve::default()
+        };
+        let scratch = curve("scratch", vec![(5_000.0, 40.0), (10_000.0, 96.0)]);
+        let tuned = curve(
+            "tuned",
+            vec![(5_000.0, 98.0), (10_000.0, 8.0), (15_000.0, 97.0)],
+        );
+        let table = training_table(&[(scratch, 0), (tuned, 10_000)]);
+        assert!(
+            table.contains("| scratch | 10000 | 10000 | not reached | 10000 | 96 |"),
+            "{table}"
+        );
+        assert!(
+            table.contains("| tuned | 15000 | 5000 | not reached | 15000 | 97 |"),
+            "{table}"
+        );
+    }
+
+    #[test]
+    fn critic_only_until_reads_the_stored_recipe() {
+        assert_eq!(
+            critic_only_until(Some("robot = \"panda\"\ncritic_only_until = 10000\n")),
+            10_000
+        );
+        assert_eq!(critic_only_until(Some("robot = \"panda\"\n")), 0);
+        assert_eq!(critic_only_until(None), 0);
+    }
 }
