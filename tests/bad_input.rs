@@ -4,9 +4,12 @@
 //! every float set to NaN and to infinity, every bounded integer set to 10^12, every key
 //! removed (task: no defaults but the optional `reward.step_cost` and
 //! `physics.reflex_force`) and an unknown key added to every table; likewise for the shipped
-//! recipe `configs/recipes/ur5e.toml` (every key required).
+//! recipe `configs/recipes/ur5e.toml` (every key required but `validation_episodes`). A case
+//! still running after two minutes fails (an input accepted by mistake would train).
 
 use std::path::{Path, PathBuf};
+use std::process::{Output, Stdio};
+use std::time::{Duration, Instant};
 
 use crate::cli_support::{pegrl, stderr, tiny_sac, tiny_train_args, tmp_dir};
 
@@ -23,11 +26,43 @@ fn case(args: &[&str], names: &str) -> Case {
     }
 }
 
+/// Longest a bad input may take to be refused: far more than any check needs, so that an
+/// input accepted by mistake (which then trains or evaluates) fails the test instead of
+/// holding it for the length of a training run.
+const REFUSAL_WITHIN: Duration = Duration::from_secs(120);
+
+/// Run `args` to its end, or kill it after `REFUSAL_WITHIN` (`None`).
+fn output_within(args: &[String]) -> Option<Output> {
+    let mut child = pegrl()
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run pegrl");
+    let started = Instant::now();
+    while child.try_wait().expect("wait for pegrl").is_none() {
+        if started.elapsed() > REFUSAL_WITHIN {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Some(child.wait_with_output().expect("read pegrl's output"))
+}
+
 /// Run every case; collect the failures so one run reports them all.
 fn check_all(cases: &[Case]) -> Vec<String> {
     let mut failures = Vec::new();
     for c in cases {
-        let o = pegrl().args(&c.args).output().expect("run pegrl");
+        let Some(o) = output_within(&c.args) else {
+            failures.push(format!(
+                "pegrl {}: still running after {REFUSAL_WITHIN:?} (expected a refusal naming {:?})",
+                c.args.join(" "),
+                c.names
+            ));
+            continue;
+        };
         let err = stderr(&o);
         let code = o.status.code();
         if code != Some(2) || err.lines().count() != 1 || !err.contains(&c.names) {
@@ -118,9 +153,14 @@ const BOUNDED_TASK: [&str; 4] = [
     "reward.max_steps",
 ];
 const BOUNDED_SAC: [&str; 4] = ["buffer_size", "batch_size", "gradient_steps", "n_step"];
-const BOUNDED_RECIPE: [&str; 1] = ["demo_episodes"];
-/// Task keys with a default (absent = off); removing one is not bad input.
-const OPTIONAL_TASK_KEYS: [&str; 2] = ["reward.step_cost", "physics.reflex_force"];
+const BOUNDED_RECIPE: [&str; 2] = ["demo_episodes", "validation_episodes"];
+/// Keys with a default (a task's absent = off; a recipe's `validation_episodes` absent =
+/// `eval_episodes`); removing one is not bad input.
+const OPTIONAL_KEYS: [&str; 3] = [
+    "reward.step_cost",
+    "physics.reflex_force",
+    "validation_episodes",
+];
 
 /// Cases generated from one shipped config; `command` runs a file in place of it.
 fn generated(
@@ -162,7 +202,7 @@ fn generated(
     let keys: std::collections::BTreeSet<String> = leaves(&base)
         .into_iter()
         .map(|(k, _)| k.split('[').next().unwrap().to_string())
-        .filter(|k| !OPTIONAL_TASK_KEYS.contains(&k.as_str()))
+        .filter(|k| !OPTIONAL_KEYS.contains(&k.as_str()))
         .collect();
     for key in keys.iter().filter(|_| require_all) {
         let leaf = key.rsplit('.').next().unwrap();
@@ -306,7 +346,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         },
         Case {
             args: train(&["--validation-episodes", "0"], &out("a.mpk")),
-            names: "validation_episodes 0 must be in 1..=10000".into(),
+            names: "validation_episodes 0 must be at least 1".into(),
         },
         Case {
             args: train(&["--init", &folder], &out("a.mpk")),
@@ -458,7 +498,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         (
             "validation_episodes",
             toml::Value::Integer(20_000),
-            "validation_episodes = 20000 must be in 1..=10000",
+            "validation_episodes = 20000 exceeds its upper bound 10000",
         ),
     ] {
         let p = write(

@@ -104,8 +104,13 @@ pub fn demo_episodes_error(n: usize) -> Option<String> {
 
 /// Why a validation episode count is out of range, if it is.
 pub fn validation_episodes_error(n: usize) -> Option<String> {
-    (!(1..=MAX_VALIDATION_EPISODES).contains(&n))
-        .then(|| format!("{n} must be in 1..={MAX_VALIDATION_EPISODES}"))
+    match n {
+        0 => Some("0 must be at least 1".into()),
+        n if n > MAX_VALIDATION_EPISODES => Some(format!(
+            "{n} exceeds its upper bound {MAX_VALIDATION_EPISODES}"
+        )),
+        _ => None,
+    }
 }
 
 /// Why `demo_noise` is out of range, if it is.
