@@ -14,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::sac::checkpoint::read_meta;
 use crate::study::eval::EvalReport;
 use crate::study::plots::{self, SeedBand, TrainingCurve, read_training_csv};
+use crate::study::recipe::stored_critic_only_until;
 use crate::study::robustness::{Contender, searches};
 use crate::study::scenarios::evaluate_model;
 use crate::study::stats::wilson_interval;
@@ -116,14 +117,6 @@ pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
     Ok(runs)
 }
 
-/// The env step up to which a run's recipe (as stored in its checkpoint) updated the critics
-/// only; 0 without one.
-pub fn critic_only_until(recipe: Option<&str>) -> u64 {
-    (recipe.and_then(|r| r.parse::<toml::Table>().ok()))
-        .and_then(|r| r.get("critic_only_until")?.as_integer())
-        .map_or(0, |v| v.max(0) as u64)
-}
-
 /// Evaluate one run on `episodes` fixed starts of `task`.
 pub fn evaluate_run(
     name: &str,
@@ -136,7 +129,7 @@ pub fn evaluate_run(
     let robot = meta.env_name.clone();
     let recipe = (meta.recipe.as_deref()).and_then(|r| r.parse::<toml::Table>().ok());
     let fine_tuned = recipe.as_ref().is_some_and(|r| r.contains_key("init"));
-    let critic_only_until = critic_only_until(meta.recipe.as_deref());
+    let critic_only_until = stored_critic_only_until(recipe.as_ref());
     let best = best_path(out);
     let selected = evaluate_model(&robot, &best, episodes, task)?;
     let last = evaluate_model(&robot, out, episodes, task)?;

@@ -113,6 +113,12 @@ pub fn validation_episodes_error(n: usize) -> Option<String> {
     }
 }
 
+/// The env step up to which a recipe as stored in a checkpoint (parsed, possibly of an older
+/// format, so read by key) updated the critics only; 0 without one.
+pub fn stored_critic_only_until(recipe: Option<&toml::Table>) -> u64 {
+    (recipe.and_then(|r| r.get("critic_only_until")?.as_integer())).map_or(0, |v| v.max(0) as u64)
+}
+
 /// Why `demo_noise` is out of range, if it is.
 pub fn demo_noise_error(noise: f32) -> Option<String> {
     (!(0.0..=MAX_DEMO_NOISE).contains(&noise))
@@ -204,6 +210,18 @@ impl Recipe {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stored_critic_only_until_reads_the_key_or_gives_zero() {
+        let table = |t: &str| t.parse::<toml::Table>().unwrap();
+        let tuned = table("robot = \"panda\"\ncritic_only_until = 10000\n");
+        assert_eq!(stored_critic_only_until(Some(&tuned)), 10_000);
+        assert_eq!(
+            stored_critic_only_until(Some(&table("robot = \"panda\"\n"))),
+            0
+        );
+        assert_eq!(stored_critic_only_until(None), 0);
+    }
 
     #[test]
     fn shipped_recipes_load_and_round_trip() {

@@ -5,9 +5,9 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::read_meta;
-use crate::study::collect::critic_only_until;
 use crate::study::dynamics::ArmResponse;
 use crate::study::plots::{self, ScenarioBar};
+use crate::study::recipe::stored_critic_only_until;
 use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, StudyRow, UR5E_MODEL};
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
@@ -77,10 +77,9 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
     ] {
         let csv = checkpoints.join(file).with_extension("csv");
         if csv.is_file() {
-            let recipe = read_meta(&checkpoints.join(file))
-                .ok()
-                .and_then(|m| m.recipe);
-            let actor_from = critic_only_until(recipe.as_deref());
+            let recipe = (read_meta(&checkpoints.join(file)).ok())
+                .and_then(|m| m.recipe?.parse::<toml::Table>().ok());
+            let actor_from = stored_critic_only_until(recipe.as_ref());
             curves.push((plots::read_training_csv(&csv, label)?, actor_from));
         } else {
             eprintln!("no training log {} (curve skipped)", csv.display());
@@ -184,15 +183,5 @@ mod tests {
             table.contains("| tuned | 15000 | 5000 | not reached | 15000 | 97 |"),
             "{table}"
         );
-    }
-
-    #[test]
-    fn critic_only_until_reads_the_stored_recipe() {
-        assert_eq!(
-            critic_only_until(Some("robot = \"panda\"\ncritic_only_until = 10000\n")),
-            10_000
-        );
-        assert_eq!(critic_only_until(Some("robot = \"panda\"\n")), 0);
-        assert_eq!(critic_only_until(None), 0);
     }
 }
