@@ -82,7 +82,7 @@ pub struct TrainOptions {
     pub validation_episodes: Option<usize>,
     /// At each periodic evaluation also run validation episodes (fixed
     /// training-distribution starts, not the test starts) and keep the agent that did best
-    /// there as `<out>.best.mpk` (success first, then fewer steps). SB3's EvalCallback keeps
+    /// there as `<out>.best.mpk` (success first, then fewer collisions, then fewer steps). SB3's EvalCallback keeps
     /// a best model the same way; SAC's evaluation success swings by tens of points between
     /// checkpoints here.
     pub keep_best: bool,
