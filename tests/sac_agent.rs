@@ -560,3 +560,50 @@ fn the_anchor_keeps_the_actor_near_its_average() {
     let err = orphan.validate().unwrap_err().to_string();
     assert!(err.contains("policy_anchor_weight = 1"), "{err}");
 }
+
+/// With `mean_action_targets` the critics' target is `r + γ·(1 − d)·min Q̄(s', tanh μ(s'))`:
+/// the loss a critic step reports equals that target's loss computed by hand, and the step does
+/// not depend on the sampling noise (two noise seeds, the same critics). SAC's target does.
+#[test]
+fn mean_action_targets_bootstrap_from_the_mean_without_entropy() {
+    let (o, a, gamma) = (6, 2, 0.9);
+    let b = random_batch(o, a, 64, 11);
+    let critics_after_one_step = |mean_action_targets: bool, noise_seed: u64| {
+        let cfg = SacConfig {
+            gamma,
+            mean_action_targets,
+            ..small_config()
+        };
+        let mut agent = SacAgent::<Backend>::new(cfg, o, a, 5, &Default::default()).unwrap();
+        agent.reseed(noise_seed);
+        let dev = Default::default();
+        let rows = |v: &[f32], cols: usize| {
+            Tensor::<Inner, 2>::from_data(TensorData::new(v.to_vec(), [b.size, cols]), &dev)
+        };
+        let (next_mean, _) = agent.actor().valid().forward(rows(&b.next_obs, o));
+        let next_q = agent
+            .target_critic()
+            .min_q(rows(&b.next_obs, o), next_mean.tanh());
+        let next_q = next_q.into_data().to_vec::<f32>().unwrap();
+        let q = q_values(&agent.critic().valid(), &b.obs, &b.actions, o, a);
+        let expected: f32 = (0..b.size)
+            .map(|i| {
+                let y = b.rewards[i] + gamma * (1.0 - b.terminated[i]) * next_q[i];
+                let (q1, q2) = (q[i], q[b.size + i]);
+                0.5 * ((q1 - y).powi(2) + (q2 - y).powi(2)) / b.size as f32
+            })
+            .sum();
+        let reported = agent.update_critic(&b).critic_loss;
+        let after = q_values(&agent.critic().valid(), &b.obs, &b.actions, o, a);
+        (expected, reported, after)
+    };
+    let (expected, reported, mean_seed_1) = critics_after_one_step(true, 1);
+    assert!(
+        (expected - reported).abs() <= 1e-4 * expected.abs().max(1.0),
+        "hand-computed loss {expected}, reported {reported}"
+    );
+    assert_eq!(critics_after_one_step(true, 2).2, mean_seed_1);
+    let (soft_expected, soft_reported, soft_seed_1) = critics_after_one_step(false, 1);
+    assert!((soft_expected - soft_reported).abs() > 1e-4 * soft_expected.abs().max(1.0));
+    assert_ne!(critics_after_one_step(false, 2).2, soft_seed_1);
+}

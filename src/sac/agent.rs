@@ -438,16 +438,23 @@ impl<B: AutodiffBackend> SacAgent<B> {
         loss
     }
 
-    /// Critic step toward the soft Bellman target, which is computed entirely on the inner
-    /// backend (SB3 `th.no_grad()`); returns the critic loss.
+    /// Critic step toward the soft Bellman target (or, with `mean_action_targets`, the target
+    /// at the mean action), which is computed entirely on the inner backend (SB3
+    /// `th.no_grad()`); returns the critic loss. The next-state noise is drawn either way.
     fn update_critics(&mut self, step: &StepInputs<B>, alpha: f32) -> f32 {
         let (lo, hi) = (self.config.log_std_min, self.config.log_std_max);
         let (next_mean, next_log_std) = self.actor.valid().forward(step.next_obs.clone());
-        let (next_actions, next_log_prob) = sample_squashed(
-            next_mean,
-            next_log_std.clamp(lo, hi),
-            step.noise_next.clone(),
-        );
+        let (next_actions, next_log_prob) = if self.config.mean_action_targets {
+            let rows = next_mean.dims()[0];
+            let no_entropy = Tensor::zeros([rows, 1], &next_mean.device());
+            (next_mean.tanh(), no_entropy)
+        } else {
+            sample_squashed(
+                next_mean,
+                next_log_std.clamp(lo, hi),
+                step.noise_next.clone(),
+            )
+        };
         let next_q = self.target.min_q(step.next_obs.clone(), next_actions);
         let target_q = soft_target(
             step.rewards.clone(),

@@ -70,6 +70,12 @@ pub struct SacConfig {
     /// needs `policy_average_tau` > 0. In a fine-tune the average starts at the loaded policy,
     /// so the term first holds the actor near what it brought. 0 = off.
     pub policy_anchor_weight: f32,
+    /// Critic targets bootstrap from the actor's mean action `tanh(μ(s'))`, with no entropy
+    /// term: the critics value the deterministic policy that is evaluated and shipped (as
+    /// TD3's critics value theirs), where SAC's value its stochastic policy. Near the hole the
+    /// stochastic policy's noise finishes an insertion its mean would not, so SAC's critics
+    /// can be flat in the mean action where the mean stalls (docs/experiments.md). Off = SAC.
+    pub mean_action_targets: bool,
 }
 
 impl Default for SacConfig {
@@ -97,6 +103,7 @@ impl Default for SacConfig {
             demo_fraction: 0.25,
             policy_average_tau: 0.0,
             policy_anchor_weight: 0.0,
+            mean_action_targets: false,
         }
     }
 }
