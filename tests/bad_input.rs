@@ -240,6 +240,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
     let _ = std::process::Command::new("mkfifo").arg(&fifo).status();
     let existing = out("existing.mpk");
     std::fs::write(&existing, b"x").unwrap();
+    std::fs::write(out("taken.candidates"), b"x").unwrap();
     let train = |extra: &[&str], o: &str| {
         let mut a = strings(&[
             "train", "--robot", "ur5e", "--steps", "10", "--quiet", "--out", o,
@@ -291,6 +292,10 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         Case {
             args: train(&[], &out("x.best.mpk")),
             names: "x.best.mpk: is the name".into(),
+        },
+        Case {
+            args: train(&[], &out("taken.mpk")),
+            names: "taken.candidates is a regular file, not the folder".into(),
         },
         Case {
             args: train(&[], "/proc/pegrl-no/x.mpk"),

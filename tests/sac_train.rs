@@ -368,6 +368,36 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
     // a tie keeps the earlier agent.
     assert_eq!(step, 200);
     assert!(valid[0].starts_with("valid,200,"));
+    // The kept candidates are the pick alone (every later agent ties and is dominated), and
+    // the best agent is its bytes.
+    let candidates = out.with_extension("candidates");
+    let kept: Vec<String> = std::fs::read_dir(&candidates)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(kept, vec!["200.mpk".to_string()]);
+    assert_eq!(
+        std::fs::read(candidates.join("200.mpk")).unwrap(),
+        std::fs::read(&best).unwrap()
+    );
+    assert_eq!(record["front"]["members"].as_array().unwrap().len(), 1);
+
+    // A run resumed from a record written before fronts were kept (its pick only, no
+    // candidates folder) goes on from that pick.
+    let old = serde_json::json!({"step": 200, "success_pct": 0.0, "mean_steps": 200.0});
+    std::fs::write(out.with_extension("best.json"), old.to_string()).unwrap();
+    std::fs::remove_dir_all(&candidates).unwrap();
+    let picked = std::fs::read(&best).unwrap();
+    opts.steps = 800;
+    opts.resume = true;
+    train(&mut env, &tiny(), &opts).unwrap();
+    assert_eq!(std::fs::read(candidates.join("200.mpk")).unwrap(), picked);
+    assert_eq!(std::fs::read(&best).unwrap(), picked);
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.with_extension("best.json")).unwrap())
+            .unwrap();
+    assert_eq!(record["step"].as_u64(), Some(200));
+    assert!(record["front"].is_object(), "{record}");
 
     // Validation starts are not the test starts.
     let mut agent_policy = |o: &[f32]| vec![-o[2].clamp(-1.0, 1.0)];

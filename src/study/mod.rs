@@ -10,6 +10,7 @@ pub mod eval;
 pub mod heatmap;
 pub mod media;
 pub mod pendulum;
+pub mod pick;
 pub mod plots;
 pub mod recipe;
 pub mod report;

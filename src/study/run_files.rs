@@ -2,7 +2,8 @@
 //!
 //! A run at `--out x.mpk` owns `x.mpk` (the checkpoint), `x.buffer` (replay buffer),
 //! `x.demos` (demonstrations), `x.csv` (log), `x.best.mpk` / `x.best.json` (best agent by
-//! validation) and `x.lock` (held for the run's whole life; it names the holder's pid).
+//! validation), `x.candidates/` (the agents that could still become the best:
+//! [`crate::study::pick`]) and `x.lock` (held for the run's whole life; it names the holder's pid).
 //!
 //! A checkpoint set is written so that a kill at any instant leaves a set that resumes
 //! (issue 13): every new file is staged and fsynced first; then the buffer and demonstrations
@@ -31,6 +32,8 @@ pub struct RunFiles {
     pub demos: PathBuf,
     pub best: PathBuf,
     pub best_json: PathBuf,
+    /// Folder of the agents that could still become the best, one `<step>.mpk` each.
+    pub candidates: PathBuf,
     pub lock: PathBuf,
 }
 
@@ -75,11 +78,29 @@ impl RunFiles {
             demos: out.with_extension("demos"),
             best: out.with_extension("best.mpk"),
             best_json: out.with_extension("best.json"),
+            candidates: out.with_extension("candidates"),
             lock: out.with_extension("lock"),
             out: out.to_path_buf(),
         };
         files.check_distinct_regular()?;
+        if let Ok(meta) = std::fs::symlink_metadata(&files.candidates)
+            && !meta.is_dir()
+        {
+            return Err(invalid_out(
+                out,
+                &format!(
+                    "{} is {}, not the folder of the run's candidate agents",
+                    files.candidates.display(),
+                    durable::kind_of(&meta)
+                ),
+            ));
+        }
         Ok(files)
+    }
+
+    /// Where the candidate agent validated at `step` is kept.
+    pub fn candidate(&self, step: u64) -> PathBuf {
+        self.candidates.join(format!("{step}.mpk"))
     }
 
     fn all(&self) -> [&Path; 7] {
@@ -144,7 +165,13 @@ impl RunFiles {
                 }
             }
         }
-        Ok(())
+        match std::fs::remove_dir_all(&self.candidates) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::Write {
+                path: self.candidates.clone(),
+                source: e,
+            }),
+            _ => Ok(()),
+        }
     }
 }
 

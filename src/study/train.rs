@@ -28,6 +28,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use super::eval::{EvalReport, evaluate, validate};
+use super::pick::{Front, Validation};
 use super::recipe::{Recipe, demo_episodes_error, demo_noise_error, validation_episodes_error};
 use super::run_files::{RunFiles, SetState};
 use crate::durable::RunLock;
@@ -82,9 +83,9 @@ pub struct TrainOptions {
     pub validation_episodes: Option<usize>,
     /// At each periodic evaluation also run validation episodes (fixed
     /// training-distribution starts, not the test starts) and keep the agent that did best
-    /// there as `<out>.best.mpk` (success first, then fewer collisions, then fewer steps). SB3's EvalCallback keeps
-    /// a best model the same way; SAC's evaluation success swings by tens of points between
-    /// checkpoints here.
+    /// there as `<out>.best.mpk` (success within 2 points of the run's best ties, then fewer
+    /// steps: [`crate::study::pick`]). SB3's EvalCallback keeps a best model the same way;
+    /// SAC's evaluation success swings by tens of points between checkpoints here.
     pub keep_best: bool,
     /// Gradient steps taken at env steps up to this one update the critics only (actor and
     /// entropy coefficient frozen). For fine-tuning: the other robot's critic is fitted to the
@@ -113,35 +114,15 @@ fn transition<'a>(obs: &'a [f32], action: &'a [f32], s: &'a Step) -> Transition<
 /// Seed of the first validation start (`validate`); far from any training seed's stream.
 pub const VALIDATION_SEED: u64 = 0x5EED_0000_0000;
 
-/// The best validation result so far, kept beside the best checkpoint so a resumed run
-/// knows what to beat.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+/// The run's pick and the agents that could still become it ([`crate::study::pick`]),
+/// kept beside the best checkpoint so a resumed run goes on choosing the same way. The pick's
+/// own fields come first: earlier records hold only those.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BestRecord {
-    pub step: u64,
-    pub success_pct: f64,
-    pub mean_steps: f64,
-    /// Absent in records written before collisions counted.
+    #[serde(flatten)]
+    pub pick: Validation,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub collisions: Option<usize>,
-}
-
-impl BestRecord {
-    /// More successes; at equal success fewer collisions, then fewer steps. Without the
-    /// collision rank, a run that never succeeds keeps the agent that crashes soonest (seen:
-    /// plain SAC's selected agents pressed past the force limit, docs/experiments.md).
-    fn beaten_by(&self, r: &EvalReport) -> bool {
-        use std::cmp::Ordering::*;
-        let collisions = self.collisions.map_or(Equal, |c| c.cmp(&r.collisions));
-        match r.success_rate_pct.total_cmp(&self.success_pct) {
-            Greater => true,
-            Less => false,
-            Equal => match collisions {
-                Greater => true,
-                Less => false,
-                Equal => r.mean_steps < self.mean_steps,
-            },
-        }
-    }
+    pub front: Option<Front>,
 }
 
 /// Where the best agent of a run is kept.
@@ -502,7 +483,7 @@ struct Run<'a> {
     eval_due: bool,
     episodes: u64,
     random_action: Vec<f32>,
-    best: Option<BestRecord>,
+    front: Front,
     set_state: SetState,
     /// Env step of the newest complete checkpoint set on disk.
     last_saved: Option<u64>,
@@ -654,9 +635,9 @@ impl<'a> Run<'a> {
                 .map(|p| CsvLog::open(p, opts.resume))
                 .transpose()?,
         };
-        let best = match &files {
-            Some(f) if opts.resume && f.best_json.is_file() => Some(read_best(&f.best_json)?),
-            _ => None,
+        let front = match &files {
+            Some(f) if opts.resume && f.best_json.is_file() => resume_front(f)?,
+            _ => Front::default(),
         };
         // A resumed run numbers its episodes on from the log's, demonstrations included.
         let episodes = match &log {
@@ -688,7 +669,7 @@ impl<'a> Run<'a> {
             evaluations: Vec::new(),
             eval_due: false,
             episodes,
-            best,
+            front,
             set_state,
         })
     }
@@ -990,7 +971,7 @@ impl<'a> Run<'a> {
         let Some(files) = self.files.as_ref() else {
             return Ok(());
         };
-        keep_if_best(&mut self.best, &v, &self.agent, files, &info)
+        keep_if_picked(&mut self.front, &v, &self.agent, files, &info)
     }
 
     /// Write the checkpoint set at `step` unless this step's set is already written.
@@ -1221,29 +1202,62 @@ impl Environment for StopBetweenEpisodes<'_> {
     }
 }
 
-/// Save `agent` as the run's best when its validation `v` beats the record so far.
-fn keep_if_best(
-    best: &mut Option<BestRecord>,
+/// Offer the agent validated by `v` to the run's front; keep its weights while it could become
+/// the pick, and write `<out>.best.mpk` whenever the pick changes. The best record is written
+/// after the files it names and before dropped ones are removed, so a kill leaves it whole.
+fn keep_if_picked(
+    front: &mut Front,
     v: &EvalReport,
     agent: &SacAgent<Backend>,
     files: &RunFiles,
     info: &CheckpointInfo,
 ) -> Result<()> {
-    if best.is_some_and(|b| !b.beaten_by(v)) {
-        return Ok(());
-    }
-    let record = BestRecord {
+    let before = front.pick().map(|p| p.step);
+    let offer = front.offer(Validation {
         step: info.env_steps,
         success_pct: v.success_rate_pct,
         mean_steps: v.mean_steps,
         collisions: Some(v.collisions),
+    });
+    if offer.keep_new {
+        create_folder(&files.candidates)?;
+        agent.save(&files.candidate(info.env_steps), info)?;
+    }
+    let Some(&pick) = front.pick() else {
+        return Ok(());
     };
-    agent.save(&files.best, info)?;
+    if before != Some(pick.step) {
+        let bytes = crate::durable::read_regular(&files.candidate(pick.step))?;
+        crate::durable::write_atomic(&files.best, &bytes)?;
+    }
+    let record = BestRecord {
+        pick,
+        front: Some(front.clone()),
+    };
     let json = serde_json::to_vec_pretty(&record)
         .map_err(|e| Error::Invalid(format!("best record: {e}")))?;
     crate::durable::write_atomic(&files.best_json, &json)?;
-    *best = Some(record);
+    for step in offer.dropped {
+        remove_if_present(&files.candidate(step))?;
+    }
     Ok(())
+}
+
+fn create_folder(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+fn remove_if_present(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::Write {
+            path: path.to_path_buf(),
+            source: e,
+        }),
+        _ => Ok(()),
+    }
 }
 
 fn read_best(path: &Path) -> Result<BestRecord> {
@@ -1253,6 +1267,22 @@ fn read_best(path: &Path) -> Result<BestRecord> {
     })?;
     serde_json::from_str(&text)
         .map_err(|e| Error::Invalid(format!("{}: unreadable best record: {e}", path.display())))
+}
+
+/// The front of a resumed run. A record from before fronts were kept holds only its pick,
+/// whose weights are `<out>.best.mpk`: they become its one kept agent.
+fn resume_front(files: &RunFiles) -> Result<Front> {
+    let record = read_best(&files.best_json)?;
+    if let Some(front) = record.front {
+        return Ok(front);
+    }
+    let kept = files.candidate(record.pick.step);
+    if !kept.is_file() {
+        create_folder(&files.candidates)?;
+        let bytes = crate::durable::read_regular(&files.best)?;
+        crate::durable::write_atomic(&kept, &bytes)?;
+    }
+    Ok(Front::of(record.pick))
 }
 
 fn log_eval(
@@ -1299,35 +1329,6 @@ mod tests {
             first_difference(a, c).as_deref(),
             Some("peg: { mass = 0.1 } stored, absent given")
         );
-    }
-
-    #[test]
-    fn best_is_more_success_then_fewer_collisions_then_fewer_steps() {
-        let record = BestRecord {
-            step: 1,
-            success_pct: 50.0,
-            mean_steps: 100.0,
-            collisions: Some(10),
-        };
-        let report = |success_rate_pct, collisions, mean_steps| EvalReport {
-            success_rate_pct,
-            collisions,
-            mean_steps,
-            ..Default::default()
-        };
-        assert!(record.beaten_by(&report(55.0, 40, 150.0)));
-        assert!(record.beaten_by(&report(50.0, 5, 150.0)));
-        assert!(record.beaten_by(&report(50.0, 10, 90.0)));
-        assert!(!record.beaten_by(&report(50.0, 12, 50.0)));
-        assert!(!record.beaten_by(&report(50.0, 10, 100.0)));
-        assert!(!record.beaten_by(&report(45.0, 0, 10.0)));
-        // A record from before collisions counted ranks on success and steps.
-        let old = BestRecord {
-            collisions: None,
-            ..record
-        };
-        assert!(old.beaten_by(&report(50.0, 12, 90.0)));
-        assert!(!old.beaten_by(&report(50.0, 0, 110.0)));
     }
 
     #[test]

@@ -1,0 +1,197 @@
+//! Which validated agent a run keeps as `<out>.best.mpk`: pure rule, no I/O.
+//!
+//! Validation success within [`TOLERANCE_PCT`] of the run's best counts as a tie, and among
+//! ties the agent with the fewest mean validation steps is kept. On 200 starts the standard
+//! error of the difference of two validations at 95–98 % success is 1.4–2.2 points, so a
+//! strict "most successes" ranking let three episodes in 200 pick an agent 7.6 steps slower
+//! (docs/experiments.md, 2026-12-18). Validations without a success tie only among themselves,
+//! ranked by fewer collisions, then fewer steps: a run that never inserts keeps the agent that
+//! crashes least, not the one that crashes soonest.
+//!
+//! Online, the rule needs every agent that could still be the pick once a later validation
+//! raises the best: the [`Front`] keeps those not dominated (another has at least the success
+//! and at most the steps), at most one per success level inside the tolerance.
+
+use serde::{Deserialize, Serialize};
+
+/// Validation success points within which two agents count as equally reliable.
+pub const TOLERANCE_PCT: f64 = 2.0;
+
+/// One validation of the run's agent at `step`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Validation {
+    pub step: u64,
+    pub success_pct: f64,
+    pub mean_steps: f64,
+    /// Absent in records written before collisions counted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collisions: Option<usize>,
+}
+
+/// The agents a run keeps while it trains; the pick is one of them.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Front {
+    /// Best validation success seen in the run.
+    pub best_success_pct: f64,
+    pub members: Vec<Validation>,
+}
+
+/// What an offer changed: whether the new agent must be kept, and which kept ones go.
+#[derive(Debug, Default, PartialEq)]
+pub struct Offer {
+    pub keep_new: bool,
+    pub dropped: Vec<u64>,
+}
+
+fn fewer_collisions_then_steps(a: &Validation, b: &Validation) -> std::cmp::Ordering {
+    let collisions = match (a.collisions, b.collisions) {
+        (Some(x), Some(y)) => x.cmp(&y),
+        _ => std::cmp::Ordering::Equal,
+    };
+    collisions.then(a.mean_steps.total_cmp(&b.mean_steps))
+}
+
+impl Front {
+    /// A front holding one earlier record (a run resumed from before fronts were kept).
+    pub fn of(v: Validation) -> Self {
+        Self {
+            best_success_pct: v.success_pct,
+            members: vec![v],
+        }
+    }
+
+    fn eligible(&self, v: &Validation) -> bool {
+        if self.best_success_pct <= 0.0 {
+            return true;
+        }
+        v.success_pct > 0.0 && v.success_pct >= self.best_success_pct - TOLERANCE_PCT
+    }
+
+    /// Whether `a` makes `b` useless: whenever `b` is eligible `a` is, and `a` ranks first.
+    fn dominates(&self, a: &Validation, b: &Validation) -> bool {
+        if self.best_success_pct <= 0.0 {
+            return fewer_collisions_then_steps(a, b).is_le();
+        }
+        a.success_pct >= b.success_pct && a.mean_steps <= b.mean_steps
+    }
+
+    /// Take the validation `v` of the agent at `v.step` into account.
+    pub fn offer(&mut self, v: Validation) -> Offer {
+        self.best_success_pct = self.best_success_pct.max(v.success_pct);
+        let mut offer = Offer::default();
+        let old = std::mem::take(&mut self.members);
+        let keep_new = self.eligible(&v) && !old.iter().any(|m| self.dominates(m, &v));
+        for m in old {
+            if self.eligible(&m) && !(keep_new && self.dominates(&v, &m)) {
+                self.members.push(m);
+            } else {
+                offer.dropped.push(m.step);
+            }
+        }
+        if keep_new {
+            self.members.push(v);
+            offer.keep_new = true;
+        }
+        offer
+    }
+
+    /// The agent the run keeps: fewest steps among the eligible, earlier on a tie.
+    pub fn pick(&self) -> Option<&Validation> {
+        if self.best_success_pct <= 0.0 {
+            return self
+                .members
+                .iter()
+                .min_by(|a, b| fewer_collisions_then_steps(a, b).then(a.step.cmp(&b.step)));
+        }
+        self.members.iter().min_by(|a, b| {
+            a.mean_steps
+                .total_cmp(&b.mean_steps)
+                .then(a.step.cmp(&b.step))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(step: u64, success_pct: f64, mean_steps: f64, collisions: usize) -> Validation {
+        Validation {
+            step,
+            success_pct,
+            mean_steps,
+            collisions: Some(collisions),
+        }
+    }
+
+    fn run(vals: &[Validation]) -> Front {
+        let mut f = Front::default();
+        for &x in vals {
+            f.offer(x);
+        }
+        f
+    }
+
+    #[test]
+    fn success_within_the_tolerance_ties_and_fewer_steps_win() {
+        // The full-disk Panda run's validations around its best (docs/experiments.md).
+        let f = run(&[
+            v(190, 96.0, 60.0, 1),
+            v(195, 98.0, 67.6, 0),
+            v(205, 96.5, 51.9, 2),
+            v(210, 95.5, 50.0, 0),
+        ]);
+        assert_eq!(f.pick().map(|p| p.step), Some(205));
+        assert_eq!(f.best_success_pct, 98.0);
+    }
+
+    #[test]
+    fn a_higher_best_later_drops_agents_it_leaves_out_of_the_tolerance() {
+        let mut f = run(&[v(10, 90.0, 40.0, 0), v(20, 91.0, 60.0, 0)]);
+        assert_eq!(f.pick().map(|p| p.step), Some(10));
+        let offer = f.offer(v(30, 93.0, 70.0, 0));
+        assert!(offer.keep_new);
+        assert_eq!(offer.dropped, vec![10]);
+        // 91 % is still within 2 points of 93 %, and faster than the new best.
+        assert_eq!(f.pick().map(|p| p.step), Some(20));
+        f.offer(v(40, 99.0, 80.0, 0));
+        assert_eq!(f.pick().map(|p| p.step), Some(40));
+        assert_eq!(f.members.len(), 1);
+    }
+
+    #[test]
+    fn the_front_keeps_only_agents_that_could_still_be_picked() {
+        let mut f = run(&[v(10, 95.0, 50.0, 0), v(20, 96.0, 55.0, 0)]);
+        // Dominated on arrival: less success and more steps than the one at step 10.
+        let offer = f.offer(v(30, 94.5, 58.0, 0));
+        assert_eq!(offer, Offer::default());
+        // Dominates both: kept, they go.
+        let offer = f.offer(v(40, 96.0, 49.0, 3));
+        assert!(offer.keep_new);
+        assert_eq!(offer.dropped, vec![10, 20]);
+        assert_eq!(f.members, vec![v(40, 96.0, 49.0, 3)]);
+    }
+
+    #[test]
+    fn a_run_that_never_inserts_keeps_the_agent_that_crashes_least() {
+        let f = run(&[
+            v(10, 0.0, 20.0, 40),
+            v(20, 0.0, 200.0, 2),
+            v(30, 0.0, 150.0, 2),
+        ]);
+        assert_eq!(f.pick().map(|p| p.step), Some(30));
+        assert_eq!(f.members.len(), 1);
+        // The first success ends the zero-success ranking; zero-success agents never tie.
+        let mut f = f;
+        let offer = f.offer(v(40, 1.0, 199.0, 30));
+        assert_eq!(offer.dropped, vec![30]);
+        assert_eq!(f.pick().map(|p| p.step), Some(40));
+    }
+
+    #[test]
+    fn an_equal_agent_later_does_not_replace_the_earlier() {
+        let f = run(&[v(10, 97.0, 50.0, 0), v(20, 97.0, 50.0, 0)]);
+        assert_eq!(f.members.len(), 1);
+        assert_eq!(f.pick().map(|p| p.step), Some(10));
+    }
+}
