@@ -149,7 +149,24 @@ impl RunFiles {
 
     /// Temporary files that killed processes left behind (only under the lock).
     pub fn remove_stale_partials(&self) -> Result<usize> {
-        durable::remove_stale_partials(&self.all())
+        let mut removed = durable::remove_stale_partials(&self.all())?;
+        for (name, path) in self.candidate_files() {
+            if name.starts_with('.') && name.ends_with(".partial") && remove(&path).is_ok() {
+                removed += 1;
+            }
+        }
+        Ok(removed)
+    }
+
+    /// Names and paths of the files in the candidates folder (none if it does not exist).
+    pub fn candidate_files(&self) -> Vec<(String, PathBuf)> {
+        let Ok(entries) = std::fs::read_dir(&self.candidates) else {
+            return Vec::new();
+        };
+        entries
+            .flatten()
+            .map(|e| (e.file_name().to_string_lossy().into_owned(), e.path()))
+            .collect()
     }
 
     /// Before a run from scratch at an `out` that does not exist: the buffer, demonstrations
@@ -173,6 +190,13 @@ impl RunFiles {
             _ => Ok(()),
         }
     }
+}
+
+fn remove(path: &Path) -> Result<()> {
+    std::fs::remove_file(path).map_err(|source| Error::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// What the set on disk holds, so a save skips rewriting demonstrations that did not change.

@@ -636,7 +636,7 @@ impl<'a> Run<'a> {
                 .transpose()?,
         };
         let front = match &files {
-            Some(f) if opts.resume && f.best_json.is_file() => resume_front(f)?,
+            Some(f) if opts.resume && f.best_json.is_file() => resume_front(f, start_step)?,
             _ => Front::default(),
         };
         // A resumed run numbers its episodes on from the log's, demonstrations included.
@@ -1269,20 +1269,45 @@ fn read_best(path: &Path) -> Result<BestRecord> {
         .map_err(|e| Error::Invalid(format!("{}: unreadable best record: {e}", path.display())))
 }
 
-/// The front of a resumed run. A record from before fronts were kept holds only its pick,
-/// whose weights are `<out>.best.mpk`: they become its one kept agent.
-fn resume_front(files: &RunFiles) -> Result<Front> {
+/// The front of a run resumed at env step `resumed_at`, matched to the candidate files on
+/// disk. A record from before fronts were kept holds only its pick. The pick's weights are
+/// always `<out>.best.mpk`; a kept agent whose file is gone can no longer be chosen, and one
+/// validated after the checkpoint is validated again, so both leave the front.
+fn resume_front(files: &RunFiles, resumed_at: u64) -> Result<Front> {
     let record = read_best(&files.best_json)?;
-    if let Some(front) = record.front {
-        return Ok(front);
-    }
-    let kept = files.candidate(record.pick.step);
-    if !kept.is_file() {
+    let mut front = record.front.unwrap_or_else(|| Front::of(record.pick));
+    let pick_file = files.candidate(record.pick.step);
+    if !pick_file.is_file() {
         create_folder(&files.candidates)?;
         let bytes = crate::durable::read_regular(&files.best)?;
-        crate::durable::write_atomic(&kept, &bytes)?;
+        crate::durable::write_atomic(&pick_file, &bytes)?;
     }
-    Ok(Front::of(record.pick))
+    front
+        .members
+        .retain(|m| m.step <= resumed_at && files.candidate(m.step).is_file());
+    front.best_success_pct = front
+        .members
+        .iter()
+        .map(|m| m.success_pct)
+        .fold(0.0, f64::max);
+    if let Some(p) = front.pick()
+        && p.step != record.pick.step
+    {
+        let bytes = crate::durable::read_regular(&files.candidate(p.step))?;
+        crate::durable::write_atomic(&files.best, &bytes)?;
+    }
+    // A kill between saving a candidate and recording it leaves a file no front names.
+    let named: Vec<PathBuf> = front
+        .members
+        .iter()
+        .map(|m| files.candidate(m.step))
+        .collect();
+    for (name, path) in files.candidate_files() {
+        if name.ends_with(".mpk") && !named.contains(&path) {
+            remove_if_present(&path)?;
+        }
+    }
+    Ok(front)
 }
 
 fn log_eval(
