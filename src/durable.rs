@@ -84,6 +84,14 @@ pub fn write_atomic(target: &Path, bytes: &[u8]) -> Result<()> {
     commit(&staged, target)
 }
 
+/// Remove the file at `path`; one that is already gone is no error.
+pub fn remove_if_present(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(write_err(path)(e)),
+        _ => Ok(()),
+    }
+}
+
 /// fsync a folder, so renames and removals inside it reach the disk in order.
 pub fn sync_folder(dir: &Path) -> Result<()> {
     File::open(dir)

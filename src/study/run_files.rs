@@ -151,7 +151,8 @@ impl RunFiles {
     pub fn remove_stale_partials(&self) -> Result<usize> {
         let mut removed = durable::remove_stale_partials(&self.all())?;
         for (name, path) in self.candidate_files() {
-            if name.starts_with('.') && name.ends_with(".partial") && remove(&path).is_ok() {
+            let stale = name.starts_with('.') && name.ends_with(".partial");
+            if stale && std::fs::remove_file(&path).is_ok() {
                 removed += 1;
             }
         }
@@ -173,14 +174,8 @@ impl RunFiles {
     /// and best agent of an earlier run that never wrote its checkpoint belong to no set.
     pub fn remove_orphans(&self) -> Result<()> {
         for p in [&self.buffer, &self.demos, &self.best, &self.best_json] {
-            for q in [p.to_path_buf(), prev(p)] {
-                match std::fs::remove_file(&q) {
-                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                        return Err(Error::Write { path: q, source: e });
-                    }
-                    _ => {}
-                }
-            }
+            durable::remove_if_present(p)?;
+            durable::remove_if_present(&prev(p))?;
         }
         match std::fs::remove_dir_all(&self.candidates) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::Write {
@@ -190,13 +185,6 @@ impl RunFiles {
             _ => Ok(()),
         }
     }
-}
-
-fn remove(path: &Path) -> Result<()> {
-    std::fs::remove_file(path).map_err(|source| Error::Write {
-        path: path.to_path_buf(),
-        source,
-    })
 }
 
 /// What the set on disk holds, so a save skips rewriting demonstrations that did not change.

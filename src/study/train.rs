@@ -1220,8 +1220,7 @@ fn keep_if_picked(
         collisions: Some(v.collisions),
     });
     if offer.keep_new {
-        create_folder(&files.candidates)?;
-        agent.save(&files.candidate(info.env_steps), info)?;
+        agent.save(&files.candidate(info.env_steps), info)?; // creates the folder
     }
     let Some(&pick) = front.pick() else {
         return Ok(());
@@ -1238,26 +1237,9 @@ fn keep_if_picked(
         .map_err(|e| Error::Invalid(format!("best record: {e}")))?;
     crate::durable::write_atomic(&files.best_json, &json)?;
     for step in offer.dropped {
-        remove_if_present(&files.candidate(step))?;
+        crate::durable::remove_if_present(&files.candidate(step))?;
     }
     Ok(())
-}
-
-fn create_folder(dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
-        path: dir.to_path_buf(),
-        source,
-    })
-}
-
-fn remove_if_present(path: &Path) -> Result<()> {
-    match std::fs::remove_file(path) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::Write {
-            path: path.to_path_buf(),
-            source: e,
-        }),
-        _ => Ok(()),
-    }
 }
 
 fn read_best(path: &Path) -> Result<BestRecord> {
@@ -1278,7 +1260,6 @@ fn resume_front(files: &RunFiles, resumed_at: u64) -> Result<Front> {
     let mut front = record.front.unwrap_or_else(|| Front::of(record.pick));
     let pick_file = files.candidate(record.pick.step);
     if !pick_file.is_file() {
-        create_folder(&files.candidates)?;
         let bytes = crate::durable::read_regular(&files.best)?;
         crate::durable::write_atomic(&pick_file, &bytes)?;
     }
@@ -1304,7 +1285,7 @@ fn resume_front(files: &RunFiles, resumed_at: u64) -> Result<Front> {
         .collect();
     for (name, path) in files.candidate_files() {
         if name.ends_with(".mpk") && !named.contains(&path) {
-            remove_if_present(&path)?;
+            crate::durable::remove_if_present(&path)?;
         }
     }
     Ok(front)
