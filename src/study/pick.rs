@@ -28,11 +28,10 @@ pub struct Validation {
     pub collisions: Option<usize>,
 }
 
-/// The agents a run keeps while it trains; the pick is one of them.
+/// The agents a run keeps while it trains; the pick is one of them. The run's best validation
+/// success is always a member's: nothing with less success dominates it.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Front {
-    /// Best validation success seen in the run.
-    pub best_success_pct: f64,
     pub members: Vec<Validation>,
 }
 
@@ -51,38 +50,40 @@ fn fewer_collisions_then_steps(a: &Validation, b: &Validation) -> std::cmp::Orde
     collisions.then(a.mean_steps.total_cmp(&b.mean_steps))
 }
 
+fn eligible(best: f64, v: &Validation) -> bool {
+    best <= 0.0 || (v.success_pct > 0.0 && v.success_pct >= best - TOLERANCE_PCT)
+}
+
+/// Whether `a` makes `b` useless: whenever `b` is eligible `a` is, and `a` ranks first.
+fn dominates(best: f64, a: &Validation, b: &Validation) -> bool {
+    if best <= 0.0 {
+        return fewer_collisions_then_steps(a, b).is_le();
+    }
+    a.success_pct >= b.success_pct && a.mean_steps <= b.mean_steps
+}
+
 impl Front {
     /// A front holding one earlier record (a run resumed from before fronts were kept).
     pub fn of(v: Validation) -> Self {
-        Self {
-            best_success_pct: v.success_pct,
-            members: vec![v],
-        }
+        Self { members: vec![v] }
     }
 
-    fn eligible(&self, v: &Validation) -> bool {
-        if self.best_success_pct <= 0.0 {
-            return true;
-        }
-        v.success_pct > 0.0 && v.success_pct >= self.best_success_pct - TOLERANCE_PCT
-    }
-
-    /// Whether `a` makes `b` useless: whenever `b` is eligible `a` is, and `a` ranks first.
-    fn dominates(&self, a: &Validation, b: &Validation) -> bool {
-        if self.best_success_pct <= 0.0 {
-            return fewer_collisions_then_steps(a, b).is_le();
-        }
-        a.success_pct >= b.success_pct && a.mean_steps <= b.mean_steps
+    /// Best validation success seen in the run.
+    pub fn best_success_pct(&self) -> f64 {
+        self.members
+            .iter()
+            .map(|m| m.success_pct)
+            .fold(0.0, f64::max)
     }
 
     /// Take the validation `v` of the agent at `v.step` into account.
     pub fn offer(&mut self, v: Validation) -> Offer {
-        self.best_success_pct = self.best_success_pct.max(v.success_pct);
+        let best = self.best_success_pct().max(v.success_pct);
         let mut offer = Offer::default();
         let old = std::mem::take(&mut self.members);
-        let keep_new = self.eligible(&v) && !old.iter().any(|m| self.dominates(m, &v));
+        let keep_new = eligible(best, &v) && !old.iter().any(|m| dominates(best, m, &v));
         for m in old {
-            if self.eligible(&m) && !(keep_new && self.dominates(&v, &m)) {
+            if eligible(best, &m) && !(keep_new && dominates(best, &v, &m)) {
                 self.members.push(m);
             } else {
                 offer.dropped.push(m.step);
@@ -97,7 +98,7 @@ impl Front {
 
     /// The agent the run keeps: fewest steps among the eligible, earlier on a tie.
     pub fn pick(&self) -> Option<&Validation> {
-        if self.best_success_pct <= 0.0 {
+        if self.best_success_pct() <= 0.0 {
             return self
                 .members
                 .iter()
@@ -142,7 +143,7 @@ mod tests {
             v(210, 95.5, 50.0, 0),
         ]);
         assert_eq!(f.pick().map(|p| p.step), Some(205));
-        assert_eq!(f.best_success_pct, 98.0);
+        assert_eq!(f.best_success_pct(), 98.0);
     }
 
     #[test]

@@ -1266,11 +1266,6 @@ fn resume_front(files: &RunFiles, resumed_at: u64) -> Result<Front> {
     front
         .members
         .retain(|m| m.step <= resumed_at && files.candidate(m.step).is_file());
-    front.best_success_pct = front
-        .members
-        .iter()
-        .map(|m| m.success_pct)
-        .fold(0.0, f64::max);
     if let Some(p) = front.pick()
         && p.step != record.pick.step
     {
