@@ -4,6 +4,8 @@
 //! waits at a fixed point times out deterministically and inserts once anything moves it on
 //! (docs/results.md, "Why the evaluations fall to zero").
 //!
+//! A last row acts with the stall escape of `pegrl eval --stall-escape` (`study::escape`).
+//!
 //! cargo run --release --example stall_probe -- ROBOT TASK.toml MODEL.mpk EPISODES NOISE_STD
 
 use std::path::Path;
@@ -13,7 +15,8 @@ use pegrl::env::Policy;
 use pegrl::error::{Error, Result};
 use pegrl::sac::{Backend, SacAgent};
 use pegrl::sim::env::PegInHoleEnv;
-use pegrl::study::eval::evaluate;
+use pegrl::study::escape::StallEscape;
+use pegrl::study::eval::{EvalReport, evaluate};
 use pegrl::study::scenarios::load_agent;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -74,13 +77,19 @@ fn run() -> Result<()> {
         .filter(|s: &f32| s.is_finite() && *s >= 0.0)
         .ok_or_else(|| Error::Invalid(format!("NOISE_STD = {std:?} is not a number ≥ 0")))?;
     let task = TaskConfig::load(Path::new(task))?;
-    let mut env = PegInHoleEnv::by_name(robot, task)?;
+    let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
     let modes = [
         ("tanh(mean)", Mode::Mean),
         ("tanh(mean) + noise", Mode::MeanPlusNoise),
         ("stochastic policy", Mode::Sample),
     ];
     println!("mode,success_pct,timeouts,collisions,mean_steps,mean_peak_n");
+    let print = |name: &str, r: &EvalReport| {
+        println!(
+            "{name},{:.0},{},{},{:.1},{:.1}",
+            r.success_rate_pct, r.timeouts, r.collisions, r.mean_steps, r.mean_peak_force
+        )
+    };
     for (name, mode) in modes {
         let mut probe = Probe {
             agent: load_agent(Path::new(model))?,
@@ -88,11 +97,9 @@ fn run() -> Result<()> {
             noise_std: std,
             rng: StdRng::seed_from_u64(0),
         };
-        let r = evaluate(&mut env, &mut probe, episodes)?;
-        println!(
-            "{name},{:.0},{},{},{:.1},{:.1}",
-            r.success_rate_pct, r.timeouts, r.collisions, r.mean_steps, r.mean_peak_force
-        );
+        print(name, &evaluate(&mut env, &mut probe, episodes)?);
     }
+    let mut escape = StallEscape::new(load_agent(Path::new(model))?, task.observation.clone());
+    print("stall escape", &evaluate(&mut env, &mut escape, episodes)?);
     Ok(())
 }

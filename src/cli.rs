@@ -12,13 +12,14 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use pegrl::config::{RobotProfile, TaskConfig, project_root};
 use pegrl::env::Policy;
-use pegrl::sac::DeterministicAgent;
 use pegrl::sac::checkpoint::read_meta;
 use pegrl::sac::pool::{check_learner_threads, with_learner_threads};
+use pegrl::sac::{Backend, DeterministicAgent};
 use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::render::Shot;
 use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::study::driver::{RunSettings, StudyTraining, train_recipe};
+use pegrl::study::escape::StallEscape;
 use pegrl::study::eval::EvalReport;
 use pegrl::study::eval::evaluate;
 use pegrl::study::recipe::{self, Recipe};
@@ -182,6 +183,10 @@ pub struct PolicyArgs {
     /// Task configuration (TOML) [default: configs/task.toml].
     #[arg(long)]
     pub task: Option<PathBuf>,
+    /// With a model: act on the policy's own sample while the episode makes no progress
+    /// (0.5 mm closer to the goal within 20 steps), else on tanh(mean).
+    #[arg(long)]
+    pub stall_escape: bool,
 }
 
 impl PolicyArgs {
@@ -195,6 +200,12 @@ impl PolicyArgs {
 
     fn describe(&self) -> String {
         match self.policy {
+            PolicyKind::Model if self.stall_escape => {
+                format!(
+                    "model {} with the stall escape",
+                    self.model_path().display()
+                )
+            }
             PolicyKind::Model => format!("model {}", self.model_path().display()),
             PolicyKind::Scripted => "scripted spiral search".into(),
             PolicyKind::Straight => "straight descent".into(),
@@ -206,8 +217,15 @@ impl PolicyArgs {
     fn build(&self) -> Result<(PegInHoleEnv, Box<dyn Policy>)> {
         RobotProfile::by_name(&self.robot)?;
         let task = task_config(&self.task)?;
+        if self.stall_escape && self.policy != PolicyKind::Model {
+            bail!("--stall-escape applies to --policy model only");
+        }
         let env = PegInHoleEnv::by_name(&self.robot, task.clone())?;
         let policy: Box<dyn Policy> = match self.policy {
+            PolicyKind::Model if self.stall_escape => Box::new(StallEscape::<Backend, _>::new(
+                scenarios::load_agent(&self.model_path())?,
+                task.observation.clone(),
+            )),
             PolicyKind::Model => Box::new(DeterministicAgent(scenarios::load_agent(
                 &self.model_path(),
             )?)),
@@ -319,6 +337,9 @@ pub struct RobustnessArgs {
     /// Worker threads (one evaluation each; 2 = both cores).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// The agents act with the stall escape (see `pegrl eval --help`); labels end "+ escape".
+    #[arg(long)]
+    pub stall_escape: bool,
 }
 
 #[derive(Debug, Args)]
@@ -646,7 +667,13 @@ fn run_robustness(a: &RobustnessArgs) -> Result<()> {
     if a.threads == 0 || a.threads > 64 {
         bail!("--threads {} must be in 1..=64", a.threads);
     }
-    let contenders = robustness::contenders(&a.checkpoints, &a.agents)?;
+    let mut contenders = robustness::contenders(&a.checkpoints, &a.agents)?;
+    if a.stall_escape {
+        contenders = contenders
+            .into_iter()
+            .map(|c| c.with_stall_escape())
+            .collect();
+    }
     for c in contenders.iter().filter_map(|c| c.model.as_ref()) {
         scenarios::load_agent(c)?;
     }

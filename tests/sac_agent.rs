@@ -607,3 +607,21 @@ fn mean_action_targets_bootstrap_from_the_mean_without_entropy() {
     assert!((soft_expected - soft_reported).abs() > 1e-4 * soft_expected.abs().max(1.0));
     assert_ne!(critics_after_one_step(false, 2).2, soft_seed_1);
 }
+
+/// `act_sampled` is the squashed Gaussian of the deterministic policy's actor, driven by the
+/// caller's draws: zero draws give `tanh(mean)`, non-zero ones move the action, and the agent's
+/// own stream is untouched (so the stall escape acting during training changes no learning).
+#[test]
+fn act_sampled_uses_the_callers_noise_and_leaves_the_agents_stream() {
+    let new = || SacAgent::<Backend>::new(small_config(), 5, 2, 3, &Default::default()).unwrap();
+    let obs = [0.3, -0.2, 0.1, 0.5, -0.4];
+    let (mut a, mut b) = (new(), new());
+    assert_eq!(a.act_sampled(&obs, &[0.0, 0.0]), a.act(&obs, true));
+    let moved = a.act_sampled(&obs, &[1.5, -1.5]);
+    assert_ne!(moved, a.act(&obs, true));
+    assert!(moved.iter().all(|x| x.abs() <= 1.0), "{moved:?}");
+    // a has drawn nothing from its stream: its next samples are b's.
+    for _ in 0..3 {
+        assert_eq!(a.act(&obs, false), b.act(&obs, false));
+    }
+}

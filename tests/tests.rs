@@ -4,6 +4,7 @@ mod backend;
 mod bad_input;
 mod cli_support;
 mod crash;
+mod escape;
 mod render;
 mod sac_adam;
 mod sac_agent;

@@ -111,7 +111,6 @@ pub struct SacAgent<B: AutodiffBackend> {
     policy: Option<Actor<B::InnerBackend>>,
     /// The averaged actor (`SacConfig::policy_average_tau` > 0): the deterministic policy.
     pub(crate) average: Option<Actor<B::InnerBackend>>,
-    noise_buf: Vec<f32>,
 }
 
 impl<B: AutodiffBackend> SacAgent<B> {
@@ -175,7 +174,6 @@ impl<B: AutodiffBackend> SacAgent<B> {
             rng: StdRng::seed_from_u64(seed ^ 0x5AC0_5AC0_5AC0_5AC0),
             policy: None,
             average,
-            noise_buf: Vec::new(),
             config,
         })
     }
@@ -274,20 +272,21 @@ impl<B: AutodiffBackend> SacAgent<B> {
         self.average.as_ref()
     }
 
+    /// `rows × action_size` standard-normal draws from the agent's stream.
+    fn noise_draws(&mut self, rows: usize) -> Vec<f32> {
+        let n = rows * self.action_size;
+        (0..n)
+            .map(|_| <StandardNormal as Distribution<f32>>::sample(&StandardNormal, &mut self.rng))
+            .collect()
+    }
+
     fn noise<BB: burn::tensor::backend::Backend>(
         &mut self,
         rows: usize,
         device: &BB::Device,
     ) -> Tensor<BB, 2> {
-        let n = rows * self.action_size;
-        self.noise_buf.clear();
-        self.noise_buf.extend((0..n).map(|_| {
-            <StandardNormal as Distribution<f32>>::sample(&StandardNormal, &mut self.rng)
-        }));
-        Tensor::from_data(
-            TensorData::new(self.noise_buf.clone(), [rows, self.action_size]),
-            device,
-        )
+        let draws = self.noise_draws(rows);
+        Tensor::from_data(TensorData::new(draws, [rows, self.action_size]), device)
     }
 
     fn policy(&mut self) -> &Actor<B::InnerBackend> {
@@ -303,16 +302,27 @@ impl<B: AutodiffBackend> SacAgent<B> {
     /// sample of the online actor's squashed Gaussian.
     pub fn act(&mut self, obs: &[f32], deterministic: bool) -> Vec<f32> {
         let averaged = deterministic && self.average.is_some();
-        self.act_with(obs, deterministic, averaged)
+        let noise = (!deterministic).then(|| self.noise_draws(1));
+        self.act_with(obs, noise, averaged)
     }
 
     /// `tanh(mean)` of the online actor, even when the agent keeps an average (to compare
     /// the two during training).
     pub fn act_online_mean(&mut self, obs: &[f32]) -> Vec<f32> {
-        self.act_with(obs, true, false)
+        self.act_with(obs, None, false)
     }
 
-    fn act_with(&mut self, obs: &[f32], deterministic: bool, averaged: bool) -> Vec<f32> {
+    /// A sample of the policy whose mean [`act`](Self::act) gives as deterministic (the
+    /// averaged actor when the agent keeps one), squashed from the caller's standard-normal
+    /// draws `noise` (one per action dimension). The agent's own random stream is untouched,
+    /// so acting this way during training does not change what it learns.
+    pub fn act_sampled(&mut self, obs: &[f32], noise: &[f32]) -> Vec<f32> {
+        assert_eq!(noise.len(), self.action_size, "noise size");
+        let averaged = self.average.is_some();
+        self.act_with(obs, Some(noise.to_vec()), averaged)
+    }
+
+    fn act_with(&mut self, obs: &[f32], noise: Option<Vec<f32>>, averaged: bool) -> Vec<f32> {
         assert_eq!(obs.len(), self.obs_size, "observation size");
         let device = self.device.clone();
         let inner_device = device.clone();
@@ -321,18 +331,17 @@ impl<B: AutodiffBackend> SacAgent<B> {
             &inner_device,
         );
         let (lo, hi) = (self.config.log_std_min, self.config.log_std_max);
-        let noise = if deterministic {
-            None
-        } else {
-            Some(self.noise::<B::InnerBackend>(1, &inner_device))
-        };
+        let action_size = self.action_size;
         let (mean, log_std) = match self.average.as_ref().filter(|_| averaged) {
             Some(average) => average.forward(x),
             None => self.policy().forward(x),
         };
         let action = match noise {
             None => mean.tanh(),
-            Some(eps) => sample_squashed(mean, log_std.clamp(lo, hi), eps).0,
+            Some(eps) => {
+                let eps = Tensor::from_data(TensorData::new(eps, [1, action_size]), &inner_device);
+                sample_squashed(mean, log_std.clamp(lo, hi), eps).0
+            }
         };
         action.into_data().to_vec::<f32>().unwrap_or_default()
     }

@@ -402,6 +402,7 @@ pub fn robustness_contenders(runs: &[RunResult]) -> Vec<Contender> {
             robot: run.robot.clone(),
             model: Some(best_path(&run.out)),
             script: None,
+            stall_escape: false,
         });
     }
     for robot in arms {

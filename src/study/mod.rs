@@ -6,6 +6,7 @@ pub mod bench;
 pub mod collect;
 pub mod driver;
 pub mod dynamics;
+pub mod escape;
 pub mod eval;
 pub mod heatmap;
 pub mod media;

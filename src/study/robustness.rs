@@ -19,6 +19,7 @@ use crate::sac::Deterministic;
 use crate::sim::PegInHoleEnv;
 use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
 use crate::sim::task::sample_start;
+use crate::study::escape::StallEscape;
 use crate::study::eval::{EvalReport, evaluate};
 use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, UR5E_MODEL, load_agent};
 use crate::study::stats::wilson_interval;
@@ -151,6 +152,19 @@ pub struct Contender {
     pub model: Option<PathBuf>,
     #[serde(skip)]
     pub script: Option<ScriptParams>,
+    /// A model acts with the stall escape (`study::escape`).
+    pub stall_escape: bool,
+}
+
+impl Contender {
+    /// The same contender with the stall escape if it is a model (labelled "+ escape").
+    pub fn with_stall_escape(mut self) -> Self {
+        if self.model.is_some() {
+            self.stall_escape = true;
+            self.label.push_str(" + escape");
+        }
+        self
+    }
 }
 
 /// Both scripted searches on `robot`, labelled `spiral, ARM` and `moment, ARM`.
@@ -164,6 +178,7 @@ pub fn searches(robot: &str, arm: &str) -> [Contender; 2] {
         robot: robot.into(),
         model: None,
         script: Some(params),
+        stall_escape: false,
     })
 }
 
@@ -185,6 +200,7 @@ pub fn contenders(checkpoints: &Path, agents: &[String]) -> Result<Vec<Contender
         robot: robot.into(),
         model: Some(checkpoints.join(file)),
         script: None,
+        stall_escape: false,
     };
     let mut out = Vec::new();
     if wanted("ur5e") {
@@ -228,7 +244,12 @@ pub fn evaluate_cell(
     let report = match (&contender.model, &contender.script) {
         (Some(model), _) => {
             let mut agent = load_agent(model)?;
-            evaluate(&mut env, &mut Deterministic(&mut agent), n)?
+            if contender.stall_escape {
+                let observation = task.observation.clone();
+                evaluate(&mut env, &mut StallEscape::new(&mut agent, observation), n)?
+            } else {
+                evaluate(&mut env, &mut Deterministic(&mut agent), n)?
+            }
         }
         (None, Some(params)) => {
             let mut policy = ScriptedPolicy::new(&task, params.clone());

@@ -1,0 +1,157 @@
+//! A stall escape for deployment (`--stall-escape`): the deterministic policy `tanh(mean)`
+//! while the episode makes progress towards the given goal, and a sample of the agent's own
+//! stochastic policy while it does not.
+//!
+//! Why: SAC's critics value the stochastic policy, whose noise moves it on from a hover within a
+//! few steps, so at a hover the critics hardly rank the z action and the mean gets no push
+//! down; the deterministic policy can then wait, or circle, until the time limit while the
+//! policy that trained inserts (docs/experiments.md). The escape acts as that policy only where
+//! the mean makes no progress, so an agent that never stalls acts exactly as without it.
+
+use std::borrow::BorrowMut;
+use std::marker::PhantomData;
+
+use burn::tensor::backend::AutodiffBackend;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+use crate::config::ObservationConfig;
+use crate::env::Policy;
+use crate::sac::SacAgent;
+use crate::sim::task::goal_error_from_observation;
+
+/// Progress: the distance to the given goal shrinks by at least this much (m)…
+pub const PROGRESS_M: f64 = 5e-4;
+/// …within this many steps (1 s at 20 Hz), or the episode counts as stuck.
+pub const PATIENCE_STEPS: usize = 20;
+
+/// Whether an episode is stuck: its distance to the goal has not shrunk by `progress` below
+/// the episode's best for `patience` steps. Pure bookkeeping, no policy.
+#[derive(Debug, Clone)]
+pub struct ProgressWatch {
+    progress: f64,
+    patience: usize,
+    best: f64,
+    since_progress: usize,
+}
+
+impl ProgressWatch {
+    pub fn new(progress: f64, patience: usize) -> Self {
+        Self {
+            progress,
+            patience,
+            best: f64::INFINITY,
+            since_progress: 0,
+        }
+    }
+
+    /// Forget the episode (call at its start).
+    pub fn reset(&mut self) {
+        self.best = f64::INFINITY;
+        self.since_progress = 0;
+    }
+
+    /// Record this step's distance to the goal; true while the episode is stuck.
+    pub fn stuck(&mut self, distance: f64) -> bool {
+        if distance < self.best - self.progress {
+            self.best = distance;
+            self.since_progress = 0;
+        } else {
+            self.since_progress += 1;
+        }
+        self.since_progress >= self.patience
+    }
+}
+
+impl Default for ProgressWatch {
+    fn default() -> Self {
+        Self::new(PROGRESS_M, PATIENCE_STEPS)
+    }
+}
+
+/// The deterministic policy of an agent with the stall escape. Its noise comes from its own
+/// seeded stream, apart from the agent's: an evaluation is repeatable and leaves the agent's
+/// training stream as it was.
+/// `A` is the agent or a borrow of it.
+pub struct StallEscape<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> {
+    agent: A,
+    observation: ObservationConfig,
+    watch: ProgressWatch,
+    rng: StdRng,
+    /// Steps acted on a sample, over the policy's life (for reports).
+    pub sampled_steps: usize,
+    backend: PhantomData<B>,
+}
+
+/// Seed of the escape's noise stream.
+const ESCAPE_SEED: u64 = 0x5747_4c4c;
+
+impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> StallEscape<B, A> {
+    pub fn new(agent: A, observation: ObservationConfig) -> Self {
+        Self {
+            agent,
+            observation,
+            watch: ProgressWatch::default(),
+            rng: StdRng::seed_from_u64(ESCAPE_SEED),
+            sampled_steps: 0,
+            backend: PhantomData,
+        }
+    }
+}
+
+impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> Policy for StallEscape<B, A> {
+    fn begin_episode(&mut self) {
+        self.watch.reset();
+    }
+
+    fn act(&mut self, obs: &[f32]) -> Vec<f32> {
+        let distance = goal_error_from_observation(&self.observation, obs).norm();
+        let agent = self.agent.borrow_mut();
+        if !self.watch.stuck(distance) {
+            return agent.act(obs, true);
+        }
+        self.sampled_steps += 1;
+        let noise: Vec<f32> = (0..agent.action_size())
+            .map(|_| self.rng.sample(StandardNormal))
+            .collect();
+        agent.act_sampled(obs, &noise)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steady_approach_is_never_stuck() {
+        let mut watch = ProgressWatch::new(5e-4, 3);
+        // 1 mm closer every step: progress at every step.
+        assert!((0..50).all(|k| !watch.stuck(0.05 - 1e-3 * f64::from(k))));
+    }
+
+    #[test]
+    fn a_hover_is_stuck_after_patience_and_progress_clears_it() {
+        let mut watch = ProgressWatch::new(5e-4, 3);
+        assert!(!watch.stuck(0.010));
+        // Three steps within 0.5 mm of the best: stuck at the third.
+        assert!(!watch.stuck(0.0098));
+        assert!(!watch.stuck(0.0101));
+        assert!(watch.stuck(0.0097));
+        assert!(watch.stuck(0.0099));
+        // 1 mm below the best: progress, no longer stuck.
+        assert!(!watch.stuck(0.009));
+    }
+
+    #[test]
+    fn a_circling_hover_is_stuck_and_reset_forgets_the_episode() {
+        let mut watch = ProgressWatch::new(5e-4, 5);
+        // A cycle between 5 and 6.5 mm never beats its best by 0.5 mm.
+        let cycle = [0.0065, 0.0058, 0.0052, 0.0055, 0.0061];
+        let stuck: Vec<bool> = (0..20).map(|k| watch.stuck(cycle[k % 5])).collect();
+        assert!(stuck[..4].iter().all(|s| !s), "{stuck:?}");
+        assert!(stuck[8..].iter().all(|s| *s), "{stuck:?}");
+        watch.reset();
+        assert!(!watch.stuck(0.006));
+    }
+}
