@@ -19,7 +19,7 @@ use pegrl::sim::PegInHoleEnv;
 use pegrl::sim::render::Shot;
 use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::study::driver::{RunSettings, StudyTraining, train_recipe};
-use pegrl::study::escape::StallEscape;
+use pegrl::study::escape::{Acting, StallEscape};
 use pegrl::study::eval::EvalReport;
 use pegrl::study::eval::evaluate;
 use pegrl::study::recipe::{self, Recipe};
@@ -307,6 +307,9 @@ pub struct StudyArgs {
     /// With --robustness: the variants [default: configs/robustness.toml].
     #[arg(long)]
     pub variants: Option<PathBuf>,
+    /// The agents act with the stall escape (see `pegrl eval --help`).
+    #[arg(long)]
+    pub stall_escape: bool,
     /// With --train: learner threads of every run, as `pegrl train --threads` (2 for one run
     /// alone on two cores; --jobs × --threads must not exceed the cores).
     #[arg(long, default_value_t = 1)]
@@ -667,13 +670,11 @@ fn run_robustness(a: &RobustnessArgs) -> Result<()> {
     if a.threads == 0 || a.threads > 64 {
         bail!("--threads {} must be in 1..=64", a.threads);
     }
-    let mut contenders = robustness::contenders(&a.checkpoints, &a.agents)?;
-    if a.stall_escape {
-        contenders = contenders
-            .into_iter()
-            .map(|c| c.with_stall_escape())
-            .collect();
-    }
+    let acting = Acting::from_flag(a.stall_escape);
+    let contenders: Vec<_> = robustness::contenders(&a.checkpoints, &a.agents)?
+        .into_iter()
+        .map(|c| c.acting(acting))
+        .collect();
     for c in contenders.iter().filter_map(|c| c.model.as_ref()) {
         scenarios::load_agent(c)?;
     }
@@ -790,6 +791,7 @@ fn run_study(a: StudyArgs) -> Result<()> {
         out: a.out.unwrap_or_else(|| PathBuf::from("results")),
         episodes: a.episodes,
         task: a.task,
+        acting: Acting::from_flag(a.stall_escape),
     };
     with_learner_threads(a.threads, || scenarios::run_study(&options))??;
     Ok(())
@@ -875,7 +877,8 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
     } else {
         None
     };
-    let runs = collect::collect(dir, &out, &task, a.episodes)?;
+    let acting = Acting::from_flag(a.stall_escape);
+    let runs = collect::collect(dir, &out, &task, a.episodes, acting)?;
     println!(
         "{} runs of {}: report in {}",
         runs.len(),
@@ -883,7 +886,7 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
         out.join("seeds.md").display()
     );
     if let Some(variants) = variants {
-        let contenders = collect::robustness_contenders(&runs);
+        let contenders = collect::robustness_contenders(&runs, acting);
         let cells = robustness::run(
             &contenders,
             &variants,

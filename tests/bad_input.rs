@@ -397,6 +397,10 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             &["eval", "--policy", "scripted", "--episodes", "1000"],
             "1000 evaluation episodes",
         ),
+        case(
+            &["eval", "--policy", "moment", "--stall-escape"],
+            "--stall-escape applies to --policy model only",
+        ),
         case(&["bench", "--train-steps", "0"], "--train-steps 0"),
         case(
             &["bench", "--train-steps", "1"],

@@ -6,6 +6,7 @@
 
 use pegrl::config::{TaskConfig, project_root};
 use pegrl::sim::scripted::ScriptParams;
+use pegrl::study::escape::Acting;
 use pegrl::study::scenarios::{self, evaluate_model, evaluate_script};
 
 const STARTS: usize = 10;
@@ -13,7 +14,7 @@ const STARTS: usize = 10;
 fn check(robot: &str, model: &str, min_successes: usize) -> (f64, f64) {
     let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
     let path = project_root().join("checkpoints").join(model);
-    let learned = evaluate_model(robot, &path, STARTS, &task).unwrap();
+    let learned = evaluate_model(robot, &path, STARTS, &task, Acting::Mean).unwrap();
     let script = evaluate_script(robot, ScriptParams::spiral(), STARTS, &task).unwrap();
     eprintln!(
         "{model} on {robot}: {}/{STARTS} in {:.1} steps (scripted search {}/{STARTS} in {:.1})",
@@ -61,7 +62,7 @@ fn shipped_agents_press_no_harder_than_the_scripted_search() {
         ("panda", scenarios::FINETUNED_MODEL),
     ] {
         let path = project_root().join("checkpoints").join(model);
-        let learned = evaluate_model(robot, &path, GENTLE_STARTS, &task).unwrap();
+        let learned = evaluate_model(robot, &path, GENTLE_STARTS, &task, Acting::Mean).unwrap();
         let script = evaluate_script(robot, ScriptParams::spiral(), GENTLE_STARTS, &task).unwrap();
         eprintln!(
             "{model} on {robot}: mean peak {:.1} N (scripted search {:.1} N)",

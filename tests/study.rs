@@ -48,6 +48,7 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
         out: out.clone(),
         episodes: 1,
         task: None,
+        acting: Default::default(),
     })
     .unwrap();
     assert_eq!(
@@ -84,6 +85,7 @@ fn study_writes_table_json_and_charts_for_all_scenarios() {
         out,
         episodes: 1,
         task: None,
+        acting: Default::default(),
     })
     .unwrap_err()
     .to_string();

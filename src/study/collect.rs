@@ -12,6 +12,7 @@ use crate::config::TaskConfig;
 use crate::durable::RunLock;
 use crate::error::{Error, Result};
 use crate::sac::checkpoint::read_meta;
+use crate::study::escape::Acting;
 use crate::study::eval::EvalReport;
 use crate::study::plots::{self, SeedBand, TrainingCurve, read_training_csv};
 use crate::study::recipe::stored_critic_only_until;
@@ -124,6 +125,7 @@ pub fn evaluate_run(
     out: &Path,
     task: &TaskConfig,
     episodes: usize,
+    acting: Acting,
 ) -> Result<RunResult> {
     let meta = read_meta(out)?;
     let robot = meta.env_name.clone();
@@ -131,9 +133,9 @@ pub fn evaluate_run(
     let fine_tuned = recipe.as_ref().is_some_and(|r| r.contains_key("init"));
     let critic_only_until = stored_critic_only_until(recipe.as_ref());
     let best = best_path(out);
-    let selected = evaluate_model(&robot, &best, episodes, task)?;
-    let last = evaluate_model(&robot, out, episodes, task)?;
-    let other = evaluate_model(other_arm(&robot), &best, episodes, task)?;
+    let selected = evaluate_model(&robot, &best, episodes, task, acting)?;
+    let last = evaluate_model(&robot, out, episodes, task, acting)?;
+    let other = evaluate_model(other_arm(&robot), &best, episodes, task, acting)?;
     let curve = read_training_csv(&out.with_extension("csv"), name)?;
     let first_95 = curve.first_reaching(95.0);
     let first_95_learning = curve.first_reaching_after(95.0, critic_only_until as f64);
@@ -370,18 +372,24 @@ pub fn collect(
     out: &Path,
     task: &TaskConfig,
     episodes: usize,
+    acting: Acting,
 ) -> Result<Vec<RunResult>> {
     let mut runs = Vec::new();
     for (name, seed, path) in find_runs(dir)? {
         eprintln!("{name} seed {seed}: evaluating {}", path.display());
-        runs.push(evaluate_run(&name, seed, &path, task, episodes)?);
+        runs.push(evaluate_run(&name, seed, &path, task, episodes, acting)?);
     }
     let spreads = spreads(&runs);
     std::fs::create_dir_all(out).map_err(Error::io_at(out))?;
     let md = out.join("seeds.md");
     std::fs::write(&md, markdown(&runs, &spreads, episodes)).map_err(Error::io_at(&md))?;
     let json = out.join("seeds.json");
-    let body = serde_json::json!({ "episodes": episodes, "runs": runs, "recipes": spreads });
+    let body = serde_json::json!({
+        "episodes": episodes,
+        "acting": acting,
+        "runs": runs,
+        "recipes": spreads
+    });
     let text = serde_json::to_string_pretty(&body).map_err(|e| Error::Invalid(e.to_string()))?;
     std::fs::write(&json, text).map_err(Error::io_at(&json))?;
     plots::seed_bands(&out.join("seeds.png"), &bands(&runs))?;
@@ -390,20 +398,23 @@ pub fn collect(
 
 /// The robustness contenders of collected runs: every run's selected agent on its arm
 /// (labelled `NAME seed S`), then both scripted searches on every arm the runs use.
-pub fn robustness_contenders(runs: &[RunResult]) -> Vec<Contender> {
+pub fn robustness_contenders(runs: &[RunResult], acting: Acting) -> Vec<Contender> {
     let mut contenders = Vec::new();
     let mut arms: Vec<String> = Vec::new();
     for run in runs {
         if !arms.contains(&run.robot) {
             arms.push(run.robot.clone());
         }
-        contenders.push(Contender {
-            label: format!("{} seed {}", run.name, run.seed),
-            robot: run.robot.clone(),
-            model: Some(best_path(&run.out)),
-            script: None,
-            stall_escape: false,
-        });
+        contenders.push(
+            Contender {
+                label: format!("{} seed {}", run.name, run.seed),
+                robot: run.robot.clone(),
+                model: Some(best_path(&run.out)),
+                script: None,
+                acting: Acting::Mean,
+            }
+            .acting(acting),
+        );
     }
     for robot in arms {
         contenders.extend(searches(&robot, &robot));

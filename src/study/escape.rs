@@ -16,10 +16,15 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
+use serde::Serialize;
+
 use crate::config::ObservationConfig;
 use crate::env::Policy;
-use crate::sac::SacAgent;
+use crate::error::Result;
+use crate::sac::{Backend, Deterministic, SacAgent};
+use crate::sim::PegInHoleEnv;
 use crate::sim::task::goal_error_from_observation;
+use crate::study::eval::{EvalReport, evaluate};
 
 /// Progress: the distance to the given goal shrinks by at least this much (m)…
 pub const PROGRESS_M: f64 = 5e-4;
@@ -82,6 +87,41 @@ pub struct StallEscape<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> {
     /// Steps acted on a sample, over the policy's life (for reports).
     pub sampled_steps: usize,
     backend: PhantomData<B>,
+}
+
+/// How a learned agent acts in an evaluation: `tanh(mean)`, or with the stall escape.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Acting {
+    #[default]
+    Mean,
+    StallEscape,
+}
+
+impl Acting {
+    pub fn from_flag(stall_escape: bool) -> Self {
+        if stall_escape {
+            Self::StallEscape
+        } else {
+            Self::Mean
+        }
+    }
+
+    /// Evaluate `agent`, acting this way, on the first `episodes` starts of `env`.
+    pub fn evaluate(
+        self,
+        env: &mut PegInHoleEnv,
+        agent: &mut SacAgent<Backend>,
+        episodes: usize,
+    ) -> Result<EvalReport> {
+        match self {
+            Self::Mean => evaluate(env, &mut Deterministic(agent), episodes),
+            Self::StallEscape => {
+                let observation = env.task().observation.clone();
+                evaluate(env, &mut StallEscape::new(agent, observation), episodes)
+            }
+        }
+    }
 }
 
 /// Seed of the escape's noise stream.

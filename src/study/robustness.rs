@@ -15,11 +15,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{EpisodeStart, RobotProfile, TaskConfig, load_eval_starts};
 use crate::error::{Error, Result};
-use crate::sac::Deterministic;
 use crate::sim::PegInHoleEnv;
 use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
 use crate::sim::task::sample_start;
-use crate::study::escape::StallEscape;
+use crate::study::escape::Acting;
 use crate::study::eval::{EvalReport, evaluate};
 use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, UR5E_MODEL, load_agent};
 use crate::study::stats::wilson_interval;
@@ -152,16 +151,19 @@ pub struct Contender {
     pub model: Option<PathBuf>,
     #[serde(skip)]
     pub script: Option<ScriptParams>,
-    /// A model acts with the stall escape (`study::escape`).
-    pub stall_escape: bool,
+    /// How a model acts (scripts ignore it).
+    pub acting: Acting,
 }
 
 impl Contender {
-    /// The same contender with the stall escape if it is a model (labelled "+ escape").
-    pub fn with_stall_escape(mut self) -> Self {
+    /// The same contender acting so if it is a model; with the stall escape its label ends
+    /// "+ escape".
+    pub fn acting(mut self, acting: Acting) -> Self {
         if self.model.is_some() {
-            self.stall_escape = true;
-            self.label.push_str(" + escape");
+            if acting == Acting::StallEscape && self.acting != acting {
+                self.label.push_str(" + escape");
+            }
+            self.acting = acting;
         }
         self
     }
@@ -178,7 +180,7 @@ pub fn searches(robot: &str, arm: &str) -> [Contender; 2] {
         robot: robot.into(),
         model: None,
         script: Some(params),
-        stall_escape: false,
+        acting: Acting::Mean,
     })
 }
 
@@ -200,7 +202,7 @@ pub fn contenders(checkpoints: &Path, agents: &[String]) -> Result<Vec<Contender
         robot: robot.into(),
         model: Some(checkpoints.join(file)),
         script: None,
-        stall_escape: false,
+        acting: Acting::Mean,
     };
     let mut out = Vec::new();
     if wanted("ur5e") {
@@ -244,12 +246,7 @@ pub fn evaluate_cell(
     let report = match (&contender.model, &contender.script) {
         (Some(model), _) => {
             let mut agent = load_agent(model)?;
-            if contender.stall_escape {
-                let observation = task.observation.clone();
-                evaluate(&mut env, &mut StallEscape::new(&mut agent, observation), n)?
-            } else {
-                evaluate(&mut env, &mut Deterministic(&mut agent), n)?
-            }
+            contender.acting.evaluate(&mut env, &mut agent, n)?
         }
         (None, Some(params)) => {
             let mut policy = ScriptedPolicy::new(&task, params.clone());

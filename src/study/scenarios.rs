@@ -11,12 +11,13 @@ use serde::Serialize;
 
 use crate::config::TaskConfig;
 use crate::error::{Error, Result};
-use crate::sac::{Backend, Deterministic, LoadOptions, SacAgent};
+use crate::sac::{Backend, LoadOptions, SacAgent};
 use crate::sim::PegInHoleEnv;
 use crate::sim::controller::ACTION_SIZE;
 use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
 use crate::sim::task::OBSERVATION_SIZE;
 use crate::study::driver::{StudyTraining, train_study};
+use crate::study::escape::Acting;
 use crate::study::eval::{EvalReport, evaluate};
 use crate::study::report;
 
@@ -107,16 +108,18 @@ pub fn load_agent(path: &Path) -> Result<SacAgent<Backend>> {
     Ok(agent)
 }
 
-/// Deterministic evaluation of a checkpoint on a robot over the first `episodes` fixed starts.
+/// Evaluation of a checkpoint on a robot over the first `episodes` fixed starts, acting
+/// deterministically (`Acting::Mean`) or with the stall escape.
 pub fn evaluate_model(
     robot: &str,
     model: &Path,
     episodes: usize,
     task: &TaskConfig,
+    acting: Acting,
 ) -> Result<EvalReport> {
     let mut agent = load_agent(model)?;
     let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
-    evaluate(&mut env, &mut Deterministic(&mut agent), episodes)
+    acting.evaluate(&mut env, &mut agent, episodes)
 }
 
 /// A scripted policy (`ScriptParams::spiral()`, `moment()` or `straight()`).
@@ -161,6 +164,8 @@ pub struct StudyOptions {
     pub episodes: usize,
     /// The task every scenario is evaluated on [default: configs/task.toml].
     pub task: Option<PathBuf>,
+    /// How the agents act.
+    pub acting: Acting,
 }
 
 /// `pegrl study`: evaluate (optionally retrain first) and write the report.
@@ -187,7 +192,7 @@ fn scenario_rows(opts: &StudyOptions, task: &TaskConfig) -> Result<Vec<StudyRow>
     for sc in scenarios() {
         eprintln!("scenario {}: {}", sc.id, sc.name);
         let model = opts.checkpoints.join(sc.model);
-        let report = evaluate_model(sc.robot, &model, opts.episodes, task)?;
+        let report = evaluate_model(sc.robot, &model, opts.episodes, task, opts.acting)?;
         rows.push(StudyRow {
             label: sc.name.to_string(),
             short_label: format!("{}: {}", sc.id, short_label(sc.id)),
