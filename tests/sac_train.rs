@@ -448,6 +448,16 @@ fn validation_runs_its_own_number_of_starts() {
         (fingerprint(a.actor()), fingerprint(a.critic()))
     };
     assert_eq!(weights(&out), weights(&other));
+
+    // Nor does the evaluation with the stall escape, which draws from its own noise stream.
+    let escaped = dir.join("escaped.mpk");
+    opts.out = Some(escaped.clone());
+    let task = pegrl::config::TaskConfig::load(&pegrl::config::TaskConfig::default_path());
+    opts.eval_escape = Some(task.unwrap().observation);
+    train(&mut env, &tiny(), &opts).unwrap();
+    let csv = std::fs::read_to_string(dir.join("escaped.csv")).unwrap();
+    assert!(csv.contains("\neval_escape,200,"), "{csv}");
+    assert_eq!(weights(&out), weights(&escaped));
 }
 
 /// `n_step` reaches the learner: on one seed, three-step targets give other critic losses than

@@ -87,8 +87,19 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
         serde_json::from_str(&std::fs::read_to_string(out.join("seeds.json")).unwrap()).unwrap();
     assert_eq!(json["runs"].as_array().unwrap().len(), 4);
 
-    // A rerun resumes every finished run to no steps: the logs keep their length.
+    // Every periodic evaluation is also logged with the stall escape, at the same step.
     let log = runs.join("seed3/arm.csv");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let steps_of = |kind: &str| -> Vec<String> {
+        let prefix = format!("{kind},");
+        (text.lines().filter(|l| l.starts_with(&prefix)))
+            .map(|l| l.split(',').nth(1).unwrap().to_string())
+            .collect()
+    };
+    assert!(!steps_of("eval").is_empty(), "{text}");
+    assert_eq!(steps_of("eval"), steps_of("eval_escape"), "{text}");
+
+    // A rerun resumes every finished run to no steps: the logs keep their length.
     let before = std::fs::read_to_string(&log).unwrap().lines().count();
     let again = study();
     assert!(again.status.success(), "{}", stderr(&again));

@@ -78,6 +78,7 @@ pub fn train_recipe(recipe: &Recipe, run: &RunSettings) -> Result<TrainSummary> 
     opts.progress = run.progress;
     opts.stop = run.stop.clone();
     opts.keep_best = true;
+    opts.eval_escape = Some(task.observation.clone());
     opts.env_name = recipe.robot.clone();
     opts.task_config =
         toml::to_string(&task).map_err(|e| Error::Invalid(format!("task config: {e}")))?;

@@ -31,6 +31,7 @@ use super::eval::{EvalReport, evaluate, validate};
 use super::pick::{Front, Validation};
 use super::recipe::{Recipe, demo_episodes_error, demo_noise_error, validation_episodes_error};
 use super::run_files::{RunFiles, SetState};
+use crate::config::ObservationConfig;
 use crate::durable::RunLock;
 use crate::env::{Environment, Outcome, Policy, Step};
 use crate::error::{Error, Result, signal_name};
@@ -39,6 +40,7 @@ use crate::sac::{
     Backend, Batch, Deterministic, LoadOptions, OnlineMean, ReplayBuffer, SacAgent, SacConfig,
     Transition, UpdateStats,
 };
+use crate::study::escape::StallEscape;
 
 /// Transitions reserved per demonstration episode (the arms' episodes end by 200).
 const DEMO_EPISODE_CAPACITY: usize = 1000;
@@ -58,6 +60,10 @@ pub struct TrainOptions {
     pub eval_every: u64,
     /// Number of fixed starts per evaluation.
     pub eval_episodes: usize,
+    /// Peg-in-hole runs: the observation scales, to also evaluate the deterministic policy
+    /// with the stall escape ([`crate::study::escape`]) on the same starts ("eval_escape"
+    /// rows). Its noise is its own, so the run learns the same either way.
+    pub eval_escape: Option<ObservationConfig>,
     /// Checkpoint every this many steps (0: only at the end).
     pub checkpoint_every: u64,
     /// Start from this checkpoint's weights (fine-tuning): no random warm-up, fresh buffer.
@@ -150,6 +156,7 @@ impl TrainOptions {
             log: None,
             eval_every: recipe.eval_every,
             eval_episodes: recipe.eval_episodes,
+            eval_escape: None,
             validation_episodes: recipe.validation_episodes,
             checkpoint_every: recipe.checkpoint_every,
             init: recipe.init.clone(),
@@ -924,6 +931,18 @@ impl<'a> Run<'a> {
                 return Ok(());
             }
         }
+        if let Some(observation) = opts.eval_escape.clone() {
+            let escaped = self.logged_eval("eval_escape", step, sps, |agent| {
+                evaluate(
+                    &mut env,
+                    &mut StallEscape::new(agent, observation),
+                    episodes,
+                )
+            })?;
+            if escaped.is_none() {
+                return Ok(());
+            }
+        }
         self.validate_and_keep_best(&mut env, step, sps)
     }
 
@@ -1072,6 +1091,18 @@ impl<'a> Run<'a> {
                 &final_eval,
                 sps,
             )?;
+            if let Some(observation) = self.opts.eval_escape.clone() {
+                let mut policy = StallEscape::new(&mut self.agent, observation);
+                let escaped = evaluate(env, &mut policy, self.opts.eval_episodes)?;
+                log_eval(
+                    self.log.as_mut(),
+                    "eval_escape",
+                    end_step,
+                    self.episodes,
+                    &escaped,
+                    sps,
+                )?;
+            }
             self.validate_and_keep_best(env, end_step, sps)?;
             // Written even if the last step wrote one: the final rows are logged after it.
             self.write_set(end_step)?;
@@ -1104,7 +1135,7 @@ fn log_ends_at(log: &Path, step: u64) -> bool {
         return false;
     };
     let last = text.lines().rev().find(|l| !l.is_empty()).unwrap_or("");
-    ["eval", "valid"]
+    ["eval", "eval_online", "eval_escape", "valid"]
         .iter()
         .any(|kind| last.starts_with(&format!("{kind},{step},")))
 }
