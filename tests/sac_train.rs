@@ -3,9 +3,11 @@
 
 use pegrl::Environment;
 use pegrl::classic::Pendulum;
+use pegrl::config::TaskConfig;
 use pegrl::sac::checkpoint::LoadOptions;
 use pegrl::sac::checkpoint::read_meta;
 use pegrl::sac::{Backend, ReplayBuffer, SacAgent, SacConfig};
+use pegrl::sim::PegInHoleEnv;
 use pegrl::study::eval::evaluate;
 use pegrl::study::pendulum::pendulum_config;
 use pegrl::study::train::{TrainOptions, train, train_with_demonstrator};
@@ -448,16 +450,38 @@ fn validation_runs_its_own_number_of_starts() {
         (fingerprint(a.actor()), fingerprint(a.critic()))
     };
     assert_eq!(weights(&out), weights(&other));
+}
 
-    // Nor does the evaluation with the stall escape, which draws from its own noise stream.
-    let escaped = dir.join("escaped.mpk");
-    opts.out = Some(escaped.clone());
-    let task = pegrl::config::TaskConfig::load(&pegrl::config::TaskConfig::default_path());
-    opts.eval_escape = Some(task.unwrap().observation);
-    train(&mut env, &tiny(), &opts).unwrap();
-    let csv = std::fs::read_to_string(dir.join("escaped.csv")).unwrap();
-    assert!(csv.contains("\neval_escape,200,"), "{csv}");
-    assert_eq!(weights(&out), weights(&escaped));
+/// The evaluations with the stall escape (`eval_escape` rows) leave the training alone: the
+/// escape draws from its own noise stream, so a peg-in-hole run ends on the same weights.
+#[test]
+fn evaluating_with_the_stall_escape_changes_no_learning() {
+    let dir = tmp_dir("eval-escape");
+    let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+    let run = |name: &str, escape: bool| {
+        let mut env = PegInHoleEnv::by_name("ur5e", task.clone()).unwrap();
+        let mut opts = TrainOptions::new(300, 5);
+        opts.progress = false;
+        opts.out = Some(dir.join(format!("{name}.mpk")));
+        opts.eval_every = 150;
+        opts.eval_episodes = 2;
+        opts.demo_episodes = 0;
+        opts.eval_escape = escape.then(|| task.observation.clone());
+        train(&mut env, &tiny(), &opts).unwrap();
+        let csv = std::fs::read_to_string(dir.join(format!("{name}.csv"))).unwrap();
+        let (a, _) = SacAgent::<Backend>::load(
+            &dir.join(format!("{name}.mpk")),
+            &Default::default(),
+            &LoadOptions::default(),
+        )
+        .unwrap();
+        (csv, fingerprint(a.actor()), fingerprint(a.critic()))
+    };
+    let (plain_csv, plain_actor, plain_critic) = run("plain", false);
+    let (escaped_csv, escaped_actor, escaped_critic) = run("escaped", true);
+    assert!(!plain_csv.contains("eval_escape,"), "{plain_csv}");
+    assert!(escaped_csv.contains("\neval_escape,"), "{escaped_csv}");
+    assert_eq!((plain_actor, plain_critic), (escaped_actor, escaped_critic));
 }
 
 /// `n_step` reaches the learner: on one seed, three-step targets give other critic losses than

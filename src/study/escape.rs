@@ -1,6 +1,8 @@
 //! A stall escape for deployment (`--stall-escape`): the deterministic policy `tanh(mean)`
-//! while the episode makes progress towards the given goal, and a sample of the agent's own
-//! stochastic policy while it does not.
+//! while the episode makes progress towards the given goal or the peg touches something, and a
+//! sample of the agent's own stochastic policy while it hovers out of contact and gets no
+//! closer. A search on the face moves away from the given goal on purpose, in contact, and
+//! is left alone.
 //!
 //! Why: SAC's critics value the stochastic policy, whose noise moves it on from a hover within a
 //! few steps, so at a hover the critics hardly rank the z action and the mean gets no push
@@ -23,16 +25,18 @@ use crate::env::Policy;
 use crate::error::Result;
 use crate::sac::{Backend, Deterministic, SacAgent};
 use crate::sim::PegInHoleEnv;
-use crate::sim::task::goal_error_from_observation;
+use crate::sim::task::{force_from_observation, goal_error_from_observation};
 use crate::study::eval::{EvalReport, evaluate};
 
 /// Progress: the distance to the given goal shrinks by at least this much (m)…
 pub const PROGRESS_M: f64 = 5e-4;
-/// …within this many steps (1 s at 20 Hz), or the episode counts as stuck.
+/// …within this many steps (1 s at 20 Hz), or the episode counts as stuck…
 pub const PATIENCE_STEPS: usize = 20;
+/// …unless the measured contact force is at least this (N): the peg is at work.
+pub const CONTACT_N: f64 = 1.0;
 
-/// Whether an episode is stuck: its distance to the goal has not shrunk by `progress` below
-/// the episode's best for `patience` steps. Pure bookkeeping, no policy.
+/// Whether an episode is stuck: out of contact, and its distance to the goal has not shrunk by
+/// `progress` below the episode's best for `patience` steps. Pure bookkeeping, no policy.
 #[derive(Debug, Clone)]
 pub struct ProgressWatch {
     progress: f64,
@@ -57,10 +61,11 @@ impl ProgressWatch {
         self.since_progress = 0;
     }
 
-    /// Record this step's distance to the goal; true while the episode is stuck.
-    pub fn stuck(&mut self, distance: f64) -> bool {
-        if distance < self.best - self.progress {
-            self.best = distance;
+    /// Record this step's distance to the goal and whether the peg touches something; true
+    /// while the episode is stuck. A step in contact counts as progress.
+    pub fn stuck(&mut self, distance: f64, in_contact: bool) -> bool {
+        if in_contact || distance < self.best - self.progress {
+            self.best = self.best.min(distance);
             self.since_progress = 0;
         } else {
             self.since_progress += 1;
@@ -147,8 +152,9 @@ impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> Policy for StallEscape<B, A>
 
     fn act(&mut self, obs: &[f32]) -> Vec<f32> {
         let distance = goal_error_from_observation(&self.observation, obs).norm();
+        let in_contact = force_from_observation(&self.observation, obs).norm() >= CONTACT_N;
         let agent = self.agent.borrow_mut();
-        if !self.watch.stuck(distance) {
+        if !self.watch.stuck(distance, in_contact) {
             return agent.act(obs, true);
         }
         self.sampled_steps += 1;
@@ -167,20 +173,20 @@ mod tests {
     fn steady_approach_is_never_stuck() {
         let mut watch = ProgressWatch::new(5e-4, 3);
         // 1 mm closer every step: progress at every step.
-        assert!((0..50).all(|k| !watch.stuck(0.05 - 1e-3 * f64::from(k))));
+        assert!((0..50).all(|k| !watch.stuck(0.05 - 1e-3 * f64::from(k), false)));
     }
 
     #[test]
     fn a_hover_is_stuck_after_patience_and_progress_clears_it() {
         let mut watch = ProgressWatch::new(5e-4, 3);
-        assert!(!watch.stuck(0.010));
+        assert!(!watch.stuck(0.010, false));
         // Three steps within 0.5 mm of the best: stuck at the third.
-        assert!(!watch.stuck(0.0098));
-        assert!(!watch.stuck(0.0101));
-        assert!(watch.stuck(0.0097));
-        assert!(watch.stuck(0.0099));
+        assert!(!watch.stuck(0.0098, false));
+        assert!(!watch.stuck(0.0101, false));
+        assert!(watch.stuck(0.0097, false));
+        assert!(watch.stuck(0.0099, false));
         // 1 mm below the best: progress, no longer stuck.
-        assert!(!watch.stuck(0.009));
+        assert!(!watch.stuck(0.009, false));
     }
 
     #[test]
@@ -188,10 +194,21 @@ mod tests {
         let mut watch = ProgressWatch::new(5e-4, 5);
         // A cycle between 5 and 6.5 mm never beats its best by 0.5 mm.
         let cycle = [0.0065, 0.0058, 0.0052, 0.0055, 0.0061];
-        let stuck: Vec<bool> = (0..20).map(|k| watch.stuck(cycle[k % 5])).collect();
+        let stuck: Vec<bool> = (0..20).map(|k| watch.stuck(cycle[k % 5], false)).collect();
         assert!(stuck[..4].iter().all(|s| !s), "{stuck:?}");
         assert!(stuck[8..].iter().all(|s| *s), "{stuck:?}");
         watch.reset();
-        assert!(!watch.stuck(0.006));
+        assert!(!watch.stuck(0.006, false));
+    }
+
+    #[test]
+    fn a_search_in_contact_is_never_stuck() {
+        let mut watch = ProgressWatch::new(5e-4, 3);
+        assert!(!watch.stuck(0.002, false));
+        // Sliding away from the given goal on the face, for as long as it takes.
+        assert!((0..50).all(|k| !watch.stuck(0.002 + 1e-4 * f64::from(k), true)));
+        // Lifted off and hovering: stuck after the patience.
+        let lifted: Vec<bool> = (0..4).map(|_| watch.stuck(0.007, false)).collect();
+        assert_eq!(lifted, [false, false, true, true]);
     }
 }

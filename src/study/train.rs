@@ -60,9 +60,10 @@ pub struct TrainOptions {
     pub eval_every: u64,
     /// Number of fixed starts per evaluation.
     pub eval_episodes: usize,
-    /// Peg-in-hole runs: the observation scales, to also evaluate the deterministic policy
-    /// with the stall escape ([`crate::study::escape`]) on the same starts ("eval_escape"
-    /// rows). Its noise is its own, so the run learns the same either way.
+    /// Peg-in-hole runs only (the escape reads the goal error and the force from the
+    /// observation): its scales, to also evaluate the deterministic policy with the stall
+    /// escape ([`crate::study::escape`]) on the same starts ("eval_escape" rows). Its noise
+    /// is its own, so the run learns the same either way.
     pub eval_escape: Option<ObservationConfig>,
     /// Checkpoint every this many steps (0: only at the end).
     pub checkpoint_every: u64,
