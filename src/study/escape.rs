@@ -89,8 +89,6 @@ pub struct StallEscape<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> {
     observation: ObservationConfig,
     watch: ProgressWatch,
     rng: StdRng,
-    /// Steps acted on a sample, over the policy's life (for reports).
-    pub sampled_steps: usize,
     backend: PhantomData<B>,
 }
 
@@ -139,7 +137,6 @@ impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> StallEscape<B, A> {
             observation,
             watch: ProgressWatch::default(),
             rng: StdRng::seed_from_u64(ESCAPE_SEED),
-            sampled_steps: 0,
             backend: PhantomData,
         }
     }
@@ -157,7 +154,6 @@ impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> Policy for StallEscape<B, A>
         if !self.watch.stuck(distance, in_contact) {
             return agent.act(obs, true);
         }
-        self.sampled_steps += 1;
         let noise: Vec<f32> = (0..agent.action_size())
             .map(|_| self.rng.sample(StandardNormal))
             .collect();
