@@ -67,6 +67,9 @@ pub struct RunResult {
     pub first_95_learning: Option<f64>,
     /// Lowest periodic evaluation after `first_95`, %.
     pub min_after_95: Option<f64>,
+    /// Lowest periodic evaluation with the stall escape after `first_95`, % (logs that have
+    /// "eval_escape" rows).
+    pub min_after_95_escape: Option<f64>,
     /// The run started from another agent (its recipe has an `init`).
     pub fine_tuned: bool,
     #[serde(skip)]
@@ -139,14 +142,10 @@ pub fn evaluate_run(
     let curve = read_training_csv(&out.with_extension("csv"), name)?;
     let first_95 = curve.first_reaching(95.0);
     let first_95_learning = curve.first_reaching_after(95.0, critic_only_until as f64);
-    let min_after_95 = first_95.and_then(|from| {
-        curve
-            .eval_success
-            .iter()
-            .filter(|p| p.0 > from)
-            .map(|p| p.1)
-            .reduce(f64::min)
-    });
+    let lowest =
+        |points: &[(f64, f64)]| first_95.and_then(|from| TrainingCurve::lowest_after(points, from));
+    let min_after_95 = lowest(&curve.eval_success);
+    let min_after_95_escape = lowest(&curve.escape_success);
     Ok(RunResult {
         name: name.to_string(),
         seed,
@@ -158,6 +157,7 @@ pub fn evaluate_run(
         first_95,
         first_95_learning,
         min_after_95,
+        min_after_95_escape,
         fine_tuned,
         curve,
         out: out.to_path_buf(),
@@ -215,6 +215,8 @@ pub struct RecipeSpread {
     pub seeds_reaching_95: usize,
     /// Lowest evaluation after first reaching 95 %, over those seeds.
     pub min_after_95: Option<f64>,
+    /// The same with the stall escape, over the seeds whose logs have it.
+    pub min_after_95_escape: Option<f64>,
     /// For a fine-tuning recipe: per seed, its first 95 % over that of the run from scratch on
     /// the same arm and seed (the seeds where both reached it), in seed order, and their spread.
     pub first_95_vs_scratch_per_seed: Vec<f64>,
@@ -272,6 +274,9 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 first_95: Spread::of(&first),
                 seeds_reaching_95: first.len(),
                 min_after_95: mine.iter().filter_map(|r| r.min_after_95).reduce(f64::min),
+                min_after_95_escape: (mine.iter())
+                    .filter_map(|r| r.min_after_95_escape)
+                    .reduce(f64::min),
                 first_95_vs_scratch: Spread::of(&from_start),
                 first_95_vs_scratch_per_seed: from_start,
                 first_95_learning_vs_scratch: Spread::of(&learning),
@@ -290,7 +295,6 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
          | run | seed | steps | selected: success | steps | peak force (N) | last: success | other arm | first 95 % | min eval after |\n\
          |---|---|---|---|---|---|---|---|---|---|\n"
     );
-    let opt = |v: Option<f64>, unit: &str| v.map_or("–".into(), |v| format!("{v:.0}{unit}"));
     for r in runs {
         let (lo, hi) = r.selected.success_ci_pct;
         s += &format!(
@@ -305,7 +309,7 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             r.last.success_pct,
             r.other_arm.success_pct,
             first_95_cell(r),
-            opt(r.min_after_95, " %"),
+            lowest_cell(r.min_after_95, r.min_after_95_escape),
         );
     }
     s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
@@ -341,7 +345,7 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             sp(&r.first_95, 0, false),
             r.seeds_reaching_95,
             r.seeds,
-            opt(r.min_after_95, " %"),
+            lowest_cell(r.min_after_95, r.min_after_95_escape),
             ratio,
         );
     }
@@ -355,6 +359,16 @@ fn first_95_cell(r: &RunResult) -> String {
         (Some(a), Some(b)) if a != b => format!("{a:.0} (learning {b:.0})"),
         (Some(a), None) => format!("{a:.0} (learning –)"),
         (Some(a), _) => format!("{a:.0}"),
+    }
+}
+
+/// The lowest evaluation after the first 95 %, `0 %`, with the stall escape's beside it when
+/// the log has one: `0 % (escape 96 %)`.
+fn lowest_cell(mean: Option<f64>, escape: Option<f64>) -> String {
+    match (mean, escape) {
+        (Some(m), Some(e)) => format!("{m:.0} % (escape {e:.0} %)"),
+        (Some(m), None) => format!("{m:.0} %"),
+        (None, _) => "–".into(),
     }
 }
 
@@ -473,6 +487,7 @@ mod tests {
             first_95,
             first_95_learning: first_95,
             min_after_95: None,
+            min_after_95_escape: None,
             fine_tuned,
             curve: TrainingCurve::default(),
             out: PathBuf::from(format!("seed{seed}/{name}.mpk")),
@@ -560,6 +575,13 @@ mod tests {
         assert_eq!(curve.first_reaching(95.0), Some(2_500.0));
         assert_eq!(curve.first_reaching_after(95.0, 10_000.0), Some(12_500.0));
         assert_eq!(curve.first_reaching_after(99.0, 0.0), None);
+    }
+
+    #[test]
+    fn the_lowest_evaluation_shows_the_escape_beside_it_when_logged() {
+        assert_eq!(lowest_cell(Some(0.0), Some(96.0)), "0 % (escape 96 %)");
+        assert_eq!(lowest_cell(Some(74.0), None), "74 %");
+        assert_eq!(lowest_cell(None, Some(96.0)), "–");
     }
 
     #[test]
