@@ -329,6 +329,16 @@ pub struct PhysicsConfig {
     /// rest of the tick, as a real arm's collision reflex acts between two commands.
     #[serde(default)]
     pub reflex_force: f64,
+    /// Standard deviation of the F/T sensor's noise on every control tick's reading:
+    /// [force N, torque N·m], Gaussian per axis ([0, 0] = a perfect sensor; absent in the
+    /// shipped tasks). It reaches what the controller and the policy read, not the contact
+    /// force that ends, scores or reflexes an episode.
+    #[serde(default, skip_serializing_if = "is_noiseless")]
+    pub ft_noise: [f64; 2],
+}
+
+fn is_noiseless(noise: &[f64; 2]) -> bool {
+    *noise == [0.0, 0.0]
 }
 
 impl PhysicsConfig {
@@ -581,6 +591,12 @@ impl TaskConfig {
         check(reflex.is_finite() && reflex >= 0.0, path, || {
             format!("physics.reflex_force = {reflex} must be ≥ 0 (0 = off)")
         })?;
+        let noise = self.physics.ft_noise;
+        check(
+            noise.iter().all(|v| v.is_finite() && *v >= 0.0),
+            path,
+            || format!("physics.ft_noise = {noise:?} must be [force N, torque N·m], both ≥ 0"),
+        )?;
         Ok(())
     }
 

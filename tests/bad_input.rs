@@ -581,6 +581,12 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         &mut cases,
     );
     task_case(
+        "physics.ft_noise",
+        toml::Value::Array(vec![f(-1.0), f(0.0)]),
+        "physics.ft_noise = [-1.0, 0.0] must be [force N, torque N·m], both ≥ 0",
+        &mut cases,
+    );
+    task_case(
         "reward.alpha_force_excess",
         f(3.0),
         "reward.alpha_force_excess = 3 lets an episode's force cost reach 126",

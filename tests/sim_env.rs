@@ -143,6 +143,29 @@ fn force_sensor_is_tared_in_free_space() {
     }
 }
 
+/// `physics.ft_noise` reaches the reading the controller and policy get, never the contact
+/// force that scores an episode, and the same start meets the same noise.
+#[test]
+fn sensor_noise_reaches_the_reading_not_the_contact_force() {
+    let reading = |start: usize| {
+        let mut task = task();
+        task.physics.ft_noise = [1.0, 0.02];
+        let mut e = PegInHoleEnv::by_name("ur5e", task).unwrap();
+        e.reset_eval(start).unwrap();
+        let mut peak: f32 = 0.0;
+        for _ in 0..3 {
+            peak = peak.max(e.step(&[0.0; 9]).peak_force);
+        }
+        (e.force(), e.torque(), peak)
+    };
+    let (f, t, peak) = reading(0);
+    assert!(f.norm() > 0.1, "free-space reading {f:?} N with 1 N of noise");
+    assert!(t.norm() > 0.0, "free-space moment {t:?} N·m with noise");
+    assert!(peak < 0.1, "contact force {peak} N in free space");
+    assert_eq!(reading(0), (f, t, peak), "start 0 met other noise the second time");
+    assert_ne!(reading(1).0, f, "starts 0 and 1 met the same noise");
+}
+
 #[test]
 fn scripted_search_inserts_where_straight_descent_fails() {
     let task = task();

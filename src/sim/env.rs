@@ -5,7 +5,9 @@
 //! Implements [`crate::Environment`], so the learner never sees MuJoCo.
 
 use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
+use rand::SeedableRng;
 use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
 
 use crate::config::{EpisodeStart, RobotProfile, TaskConfig};
 use crate::env::{Environment, Outcome, Step};
@@ -91,6 +93,8 @@ pub struct PegInHoleEnv {
     torque_tare: Vector3<f64>,
     force: Vector3<f64>,
     torque: Vector3<f64>,
+    /// The F/T sensor's noise stream (`physics.ft_noise`), reseeded from every start.
+    sensor_rng: StdRng,
     stats: EpisodeStats,
     done: bool,
 }
@@ -127,6 +131,7 @@ impl PegInHoleEnv {
             torque_tare: Vector3::zeros(),
             force: Vector3::zeros(),
             torque: Vector3::zeros(),
+            sensor_rng: StdRng::seed_from_u64(0),
             stats: EpisodeStats::default(),
             done: true,
         };
@@ -349,6 +354,9 @@ impl PegInHoleEnv {
         self.torque_tare = t;
         self.force = Vector3::zeros();
         self.torque = Vector3::zeros();
+        // The same start always meets the same noise, in evaluation as in training, and the
+        // training stream is never drawn from.
+        self.sensor_rng = StdRng::seed_from_u64(start_seed(start));
         self.controller.reset();
         self.goal_given = task::given_goal(&self.task, start);
         self.last_action = [0.0; ACTION_SIZE];
@@ -399,16 +407,45 @@ impl PegInHoleEnv {
         // The sensor gives the force the flange exerts on the peg; the force the peg applies
         // to its surroundings is the change of it since the tare: pressing down on a surface,
         // the flange pushes the peg down harder, so F_m,z < 0.
-        let f_m = f - self.force_tare;
+        let f_true = f - self.force_tare;
+        let (f_noise, t_noise) = self.sensor_noise();
+        let f_m = f_true + f_noise;
         // Moment about the peg tip rather than the flange: a flat peg resting on the rim only
         // on the side away from the hole reads a moment F_z × offset, pointing the way.
         let lever = self.physics.tip_position() - self.physics.ft_position();
-        let t_m = (t - self.torque_tare) - lever.cross(&f_m);
+        let t_m = (t - self.torque_tare + t_noise) - lever.cross(&f_m);
         let w = self.task.controller.force_filter;
         self.force = w * f_m + (1.0 - w) * self.force;
         self.torque = w * t_m + (1.0 - w) * self.torque;
-        (f_m.norm(), contact)
+        (f_true.norm(), contact)
     }
+
+    /// One reading's sensor noise (force, torque); no draw for a perfect sensor.
+    fn sensor_noise(&mut self) -> (Vector3<f64>, Vector3<f64>) {
+        let [force, torque] = self.task.physics.ft_noise;
+        if force == 0.0 && torque == 0.0 {
+            return (Vector3::zeros(), Vector3::zeros());
+        }
+        let rng = &mut self.sensor_rng;
+        let mut draw = |sd: f64| {
+            Vector3::from_fn(|_, _| {
+                sd * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)
+            })
+        };
+        (draw(force), draw(torque))
+    }
+}
+
+/// A seed from a start's coordinates (FNV-1a over their bits).
+fn start_seed(start: &EpisodeStart) -> u64 {
+    let bits = start
+        .tip
+        .iter()
+        .chain(&start.goal_error)
+        .map(|v| v.to_bits());
+    bits.fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 impl Environment for PegInHoleEnv {
