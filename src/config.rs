@@ -333,12 +333,8 @@ pub struct PhysicsConfig {
     /// [force N, torque N·m], Gaussian per axis ([0, 0] = a perfect sensor; absent in the
     /// shipped tasks). It reaches what the controller and the policy read, not the contact
     /// force that ends, scores or reflexes an episode.
-    #[serde(default, skip_serializing_if = "is_noiseless")]
+    #[serde(default)]
     pub ft_noise: [f64; 2],
-}
-
-fn is_noiseless(noise: &[f64; 2]) -> bool {
-    *noise == [0.0, 0.0]
 }
 
 impl PhysicsConfig {
@@ -470,6 +466,11 @@ pub struct RandomizeConfig {
     /// (`physics.servo_damping`) is stiffness × this. The Panda follows a command about twice
     /// as fast as the UR5e (kv/kp 0.1 s against 0.2 s) and is 2.25× stiffer in contact.
     pub servo_time_constant: [f64; 2],
+    /// F/T sensor noise (`physics.ft_noise`) from `[lo, hi]`, each `[force N, torque N·m]`:
+    /// one uniform draw places both between lo and hi. Absent: the nominal sensor, and no
+    /// draw, so a task without it trains as before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ft_noise: Option<[[f64; 2]; 2]>,
 }
 
 /// The whole task (`configs/task.toml`).
@@ -796,6 +797,16 @@ impl RandomizeConfig {
             ("servo_time_constant", self.servo_time_constant),
         ] {
             range(r, f64::MIN_POSITIVE, name)?;
+        }
+        if let Some([lo, hi]) = self.ft_noise {
+            let ok = (0..2).all(|i| lo[i].is_finite() && hi[i].is_finite())
+                && (0..2).all(|i| 0.0 <= lo[i] && lo[i] <= hi[i]);
+            check(ok, path, || {
+                format!(
+                    "randomize.ft_noise = {:?} must be [lo, hi], each [force N, torque N·m], with 0 ≤ lo ≤ hi",
+                    [lo, hi]
+                )
+            })?;
         }
         check(
             self.hole_offset

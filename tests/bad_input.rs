@@ -586,6 +586,27 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         "physics.ft_noise = [-1.0, 0.0] must be [force N, torque N·m], both ≥ 0",
         &mut cases,
     );
+    let randomized = with_leaf(
+        &shipped("task-randomized.toml"),
+        "randomize.ft_noise",
+        Some(toml::Value::Array(vec![
+            toml::Value::Array(vec![f(1.0), f(0.0)]),
+            toml::Value::Array(vec![f(0.5), f(0.0)]),
+        ])),
+    );
+    let p = write(dir, "task-noise-range.toml", &randomized);
+    cases.push(case(
+        &[
+            "eval",
+            "--policy",
+            "scripted",
+            "--episodes",
+            "1",
+            "--task",
+            &p.display().to_string(),
+        ],
+        "randomize.ft_noise = [[1.0, 0.0], [0.5, 0.0]] must be [lo, hi]",
+    ));
     task_case(
         "reward.alpha_force_excess",
         f(3.0),

@@ -159,10 +159,17 @@ fn sensor_noise_reaches_the_reading_not_the_contact_force() {
         (e.force(), e.torque(), peak)
     };
     let (f, t, peak) = reading(0);
-    assert!(f.norm() > 0.1, "free-space reading {f:?} N with 1 N of noise");
+    assert!(
+        f.norm() > 0.1,
+        "free-space reading {f:?} N with 1 N of noise"
+    );
     assert!(t.norm() > 0.0, "free-space moment {t:?} N·m with noise");
     assert!(peak < 0.1, "contact force {peak} N in free space");
-    assert_eq!(reading(0), (f, t, peak), "start 0 met other noise the second time");
+    assert_eq!(
+        reading(0),
+        (f, t, peak),
+        "start 0 met other noise the second time"
+    );
     assert_ne!(reading(1).0, f, "starts 0 and 1 met the same noise");
 }
 

@@ -244,6 +244,10 @@ pub fn sample_cell<R: Rng>(
         nominal.physics.servo_stiffness * log_uniform(rng, ranges.servo_stiffness);
     let time_constant = log_uniform(rng, ranges.servo_time_constant);
     cell.physics.servo_damping = cell.physics.servo_stiffness * time_constant;
+    if let Some([lo, hi]) = ranges.ft_noise {
+        let u = rng.gen_range(0.0..=1.0);
+        cell.physics.ft_noise = [0, 1].map(|i| lo[i] + u * (hi[i] - lo[i]));
+    }
     cell.randomize = None;
     cell
 }
@@ -414,6 +418,32 @@ mod tests {
             max_r = max_r.max(r);
         }
         assert!(max_r > 0.95 * t.start.goal_error_radius);
+    }
+
+    /// A noise range draws one level for force and torque; without one the stream of draws,
+    /// and so every cell, is what it was before the range existed.
+    #[test]
+    fn sensor_noise_is_drawn_only_when_ranged() {
+        let path = crate::config::project_root().join("configs/task-randomized.toml");
+        let t = TaskConfig::load(&path).unwrap();
+        let mut ranges = t.randomize.clone().unwrap();
+        let mut plain = StdRng::seed_from_u64(5);
+        let first = sample_cell(&t, &ranges, &mut plain);
+        assert_eq!(first.physics.ft_noise, [0.0, 0.0]);
+        ranges.ft_noise = Some([[0.0, 0.0], [2.0, 0.05]]);
+        let mut noisy = StdRng::seed_from_u64(5);
+        let cell = sample_cell(&t, &ranges, &mut noisy);
+        assert_eq!(cell.physics.friction, first.physics.friction);
+        let [f, tq] = cell.physics.ft_noise;
+        assert!(f > 0.0 && f <= 2.0, "force noise {f}");
+        assert!(
+            (tq - f * 0.025).abs() < 1e-12,
+            "torque noise {tq} for force {f}"
+        );
+        let levels: Vec<f64> = (0..200)
+            .map(|_| sample_cell(&t, &ranges, &mut noisy).physics.ft_noise[0])
+            .collect();
+        assert!(levels.iter().any(|&v| v < 0.2) && levels.iter().any(|&v| v > 1.8));
     }
 
     #[test]
