@@ -249,24 +249,27 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         a
     };
     let mut task = shipped("task.toml");
+    // One scripted episode on a task file: the task's own checks are what answer.
+    let eval_on = |p: &Path, names: &str| {
+        let task = p.display().to_string();
+        let args = [
+            "eval",
+            "--policy",
+            "scripted",
+            "--episodes",
+            "1",
+            "--task",
+            &task,
+        ];
+        case(&args, names)
+    };
     let task_case = |key: &str, v: toml::Value, names: &str, cases: &mut Vec<Case>| {
         let p = write(
             dir,
             &format!("task-{key}.toml"),
             &with_leaf(&task, key, Some(v)),
         );
-        cases.push(case(
-            &[
-                "eval",
-                "--policy",
-                "scripted",
-                "--episodes",
-                "1",
-                "--task",
-                &p.display().to_string(),
-            ],
-            names,
-        ));
+        cases.push(eval_on(&p, names));
     };
     let mut cases = vec![
         Case {
@@ -595,16 +598,8 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         ])),
     );
     let p = write(dir, "task-noise-range.toml", &randomized);
-    cases.push(case(
-        &[
-            "eval",
-            "--policy",
-            "scripted",
-            "--episodes",
-            "1",
-            "--task",
-            &p.display().to_string(),
-        ],
+    cases.push(eval_on(
+        &p,
         "randomize.ft_noise = [[1.0, 0.0], [0.5, 0.0]] must be [lo, hi]",
     ));
     task_case(
