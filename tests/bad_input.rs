@@ -230,6 +230,20 @@ fn strings(args: &[&str]) -> Vec<String> {
     args.iter().map(|s| s.to_string()).collect()
 }
 
+/// One scripted episode on a task file: the task's own checks are what answer.
+fn scripted_eval_on(task: &Path) -> Vec<String> {
+    let task = task.display().to_string();
+    strings(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--episodes",
+        "1",
+        "--task",
+        &task,
+    ])
+}
+
 /// Hand-written cases: sizes past their bounds, refused flag combinations, bad paths.
 fn handwritten(dir: &Path) -> Vec<Case> {
     let d = dir.display().to_string();
@@ -249,19 +263,9 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         a
     };
     let mut task = shipped("task.toml");
-    // One scripted episode on a task file: the task's own checks are what answer.
-    let eval_on = |p: &Path, names: &str| {
-        let task = p.display().to_string();
-        let args = [
-            "eval",
-            "--policy",
-            "scripted",
-            "--episodes",
-            "1",
-            "--task",
-            &task,
-        ];
-        case(&args, names)
+    let eval_on = |p: &Path, names: &str| Case {
+        args: scripted_eval_on(p),
+        names: names.to_string(),
     };
     let task_case = |key: &str, v: toml::Value, names: &str, cases: &mut Vec<Case>| {
         let p = write(
@@ -669,18 +673,7 @@ fn every_bad_input_is_one_line_naming_it_and_exit_2() {
             &p.display().to_string(),
         ])
     };
-    let task_cmd = |p: &Path| {
-        strings(&[
-            "eval",
-            "--policy",
-            "scripted",
-            "--episodes",
-            "1",
-            "--task",
-            &p.display().to_string(),
-        ])
-    };
-    let mut cases = generated(&dir, "task.toml", &BOUNDED_TASK, true, &task_cmd);
+    let mut cases = generated(&dir, "task.toml", &BOUNDED_TASK, true, &scripted_eval_on);
     cases.extend(generated(&dir, "sac.toml", &BOUNDED_SAC, false, &sac_cmd));
     let recipe_cmd = |p: &Path| {
         let o = dir.join("never-recipe.mpk").display().to_string();
