@@ -799,8 +799,7 @@ impl RandomizeConfig {
             range(r, f64::MIN_POSITIVE, name)?;
         }
         if let Some([lo, hi]) = self.ft_noise {
-            let ok = (0..2).all(|i| lo[i].is_finite() && hi[i].is_finite())
-                && (0..2).all(|i| 0.0 <= lo[i] && lo[i] <= hi[i]);
+            let ok = (0..2).all(|i| hi[i].is_finite() && 0.0 <= lo[i] && lo[i] <= hi[i]);
             check(ok, path, || {
                 format!(
                     "randomize.ft_noise = {:?} must be [lo, hi], each [force N, torque N·m], with 0 ≤ lo ≤ hi",

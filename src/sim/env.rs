@@ -5,9 +5,9 @@
 //! Implements [`crate::Environment`], so the learner never sees MuJoCo.
 
 use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
-use rand::SeedableRng;
 use rand::rngs::StdRng;
-use rand_distr::{Distribution, StandardNormal};
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
 
 use crate::config::{EpisodeStart, RobotProfile, TaskConfig};
 use crate::env::{Environment, Outcome, Step};
@@ -427,11 +427,7 @@ impl PegInHoleEnv {
             return (Vector3::zeros(), Vector3::zeros());
         }
         let rng = &mut self.sensor_rng;
-        let mut draw = |sd: f64| {
-            Vector3::from_fn(|_, _| {
-                sd * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng)
-            })
-        };
+        let mut draw = |sd: f64| Vector3::from_fn(|_, _| sd * rng.sample::<f64, _>(StandardNormal));
         (draw(force), draw(torque))
     }
 }
