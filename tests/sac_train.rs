@@ -554,3 +554,95 @@ fn a_resume_mid_episode_cuts_the_stopped_episode_in_the_replay() {
     assert!(after.truncated_at(199) && after.truncated_at(349));
     assert!(!after.truncated_at(348) && !after.truncated_at(350) && !after.truncated_at(449));
 }
+
+/// Episodes of three steps whose outcome cycles: an insertion at 5 N, one at 20 N, a timeout.
+/// Each reward is `10 · episode + step`, so a stored transition names where it came from.
+struct CyclingOutcomes {
+    episode: u32,
+    t: u32,
+}
+
+impl CyclingOutcomes {
+    fn begin(&mut self, episode: u32) -> Vec<f32> {
+        (self.episode, self.t) = (episode, 0);
+        vec![episode as f32, 0.0]
+    }
+}
+
+impl Environment for CyclingOutcomes {
+    fn observation_size(&self) -> usize {
+        2
+    }
+    fn action_size(&self) -> usize {
+        1
+    }
+    fn reset(&mut self, _: &mut StdRng) -> pegrl::Result<Vec<f32>> {
+        let next = self.episode + 1;
+        Ok(self.begin(next))
+    }
+    fn eval_starts(&self) -> usize {
+        1
+    }
+    fn reset_eval(&mut self, _: usize) -> pegrl::Result<Vec<f32>> {
+        Ok(self.begin(1000))
+    }
+    fn step(&mut self, _: &[f32]) -> pegrl::Step {
+        self.t += 1;
+        let last = self.t == 3;
+        let kind = self.episode % 3;
+        let outcome = match kind {
+            0 | 1 => pegrl::Outcome::Success,
+            _ => pegrl::Outcome::Timeout,
+        };
+        pegrl::Step {
+            observation: vec![self.episode as f32, self.t as f32],
+            reward: (10 * self.episode + self.t) as f32,
+            terminated: last && kind < 2,
+            truncated: last && kind == 2,
+            outcome: last.then_some(outcome),
+            peak_force: if kind == 1 { 20.0 } else { 5.0 },
+        }
+    }
+}
+
+/// Self-imitation: each insertion at or under `clone_successes_below` joins the cloning store
+/// whole, in order and with its terminal flag; harder ones and failures do not, and without
+/// the option nothing does.
+#[test]
+fn gentle_successes_join_the_cloning_store() {
+    let dir = tmp_dir("clone-successes");
+    let run = |name: &str, bound: Option<f32>| {
+        let out = dir.join(format!("{name}.mpk"));
+        let mut opts = TrainOptions::new(150, 4);
+        opts.progress = false;
+        opts.out = Some(out.clone());
+        opts.eval_every = 0;
+        opts.eval_episodes = 1;
+        opts.demo_episodes = 0;
+        let config = SacConfig {
+            bc_weight: 0.4,
+            clone_successes_below: bound,
+            ..tiny()
+        };
+        let mut env = CyclingOutcomes { episode: 0, t: 0 };
+        train(&mut env, &config, &opts).unwrap();
+        let demos = out.with_extension("demos");
+        demos
+            .is_file()
+            .then(|| ReplayBuffer::from_bytes(&std::fs::read(demos).unwrap()).unwrap())
+    };
+    assert!(
+        run("off", None).is_none(),
+        "nothing cloned without the option"
+    );
+    let store = run("on", Some(10.0)).expect("a cloning store");
+    let rows: Vec<(u32, u32, bool)> = (0..store.len())
+        .filter_map(|i| store.transition(i))
+        .map(|t| ((t.reward as u32) / 10, (t.reward as u32) % 10, t.terminated))
+        .collect();
+    // 150 steps = episodes 1..=50; the 5 N insertions are episodes 3, 6, …, 48.
+    let expected: Vec<(u32, u32, bool)> = (1..=16)
+        .flat_map(|k| (1..=3).map(move |t| (3 * k, t, t == 3)))
+        .collect();
+    assert_eq!(rows, expected);
+}

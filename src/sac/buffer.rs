@@ -204,6 +204,18 @@ impl ReplayBuffer {
         })
     }
 
+    /// Push the newest `n` transitions (oldest first) into `dst`: a finished episode copied
+    /// whole, its end flags with it. `n` beyond the stored count copies what is stored.
+    pub fn copy_newest_into(&self, n: usize, dst: &mut ReplayBuffer) {
+        let n = n.min(self.len);
+        for k in (1..=n).rev() {
+            let i = (self.pos + self.capacity - k) % self.capacity;
+            if let Some(t) = self.transition(i) {
+                dst.push(t);
+            }
+        }
+    }
+
     /// Whether the `i`-th stored slot was a truncation (for tests and diagnostics).
     pub fn truncated_at(&self, i: usize) -> bool {
         self.truncated[i]
@@ -627,6 +639,33 @@ mod tests {
         main.sample_into(4, &mut StdRng::seed_from_u64(0), &mut batch);
         assert_eq!((batch.size, batch.demo.len()), (4, 4));
         assert!(batch.demo.iter().all(|&d| d == 0.0));
+    }
+
+    #[test]
+    fn copying_the_newest_keeps_order_and_end_flags_across_the_ring_seam() {
+        let mut ring = ReplayBuffer::new(4, 2, 1).unwrap();
+        for k in 0..6 {
+            push(&mut ring, k as f32, k == 5, k == 2);
+        }
+        let mut dst = ReplayBuffer::new(10, 2, 1).unwrap();
+        ring.copy_newest_into(3, &mut dst);
+        let copied: Vec<(f32, bool, bool)> = (0..dst.len())
+            .filter_map(|i| dst.transition(i))
+            .map(|t| (t.reward, t.terminated, t.truncated))
+            .collect();
+        assert_eq!(
+            copied,
+            [(3.0, false, false), (4.0, false, false), (5.0, true, false)]
+        );
+        // More than is stored: the four stored, oldest first.
+        let mut all = ReplayBuffer::new(10, 2, 1).unwrap();
+        ring.copy_newest_into(9, &mut all);
+        let rewards: Vec<f32> = (0..all.len())
+            .filter_map(|i| all.transition(i))
+            .map(|t| t.reward)
+            .collect();
+        assert_eq!(rewards, [2.0, 3.0, 4.0, 5.0]);
+        assert!(all.truncated_at(0));
     }
 
     #[test]

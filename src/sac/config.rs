@@ -57,8 +57,8 @@ pub struct SacConfig {
     /// Weight of the Q-filtered behaviour-cloning term on demonstrated transitions (Nair et
     /// al. 2018), relative to the batch's mean |Q| (as TD3+BC scales it). 0 = plain SAC.
     pub bc_weight: f32,
-    /// Share of each minibatch drawn from the demonstrations (kept apart, never overwritten),
-    /// when a run has them.
+    /// Share of each minibatch drawn from the demonstrations (kept apart from the replay; with
+    /// `clone_successes_below` the run's own gentle successes join them), when a run has them.
     pub demo_fraction: f32,
     /// Polyak coefficient of the averaged actor (weight averaging of the policy, Nikishin et
     /// al. 2018): `θ̄ ← (1 − τ)·θ̄ + τ·θ` after each actor update. When positive, the
@@ -76,6 +76,12 @@ pub struct SacConfig {
     /// stochastic policy's noise finishes an insertion its mean would not, so SAC's critics
     /// can be flat in the mean action where the mean stalls (docs/experiments.md). Off = SAC.
     pub mean_action_targets: bool,
+    /// Self-imitation (Oh et al. 2018): a training episode that inserts with a peak contact
+    /// force at or under this bound (N) joins the demonstrations, so the Q-filtered cloning
+    /// also pulls the deterministic mean toward the run's own gentle insertions. Where the
+    /// mean hovers, the policy's noise is what finished those episodes (docs/experiments.md).
+    /// Needs `bc_weight` > 0. Absent = off.
+    pub clone_successes_below: Option<f32>,
 }
 
 impl Default for SacConfig {
@@ -104,6 +110,7 @@ impl Default for SacConfig {
             policy_average_tau: 0.0,
             policy_anchor_weight: 0.0,
             mean_action_targets: false,
+            clone_successes_below: None,
         }
     }
 }
@@ -256,6 +263,17 @@ impl SacConfig {
         {
             return Err("actor_hidden and critic_hidden need at least one non-zero layer".into());
         }
+        self.validate_cloning()?;
+        if let Some(t) = self.target_entropy
+            && !t.is_finite()
+        {
+            return Err(format!("target_entropy must be finite, got {t}"));
+        }
+        Ok(())
+    }
+
+    /// Behaviour cloning: its weight, its share of a batch and the successes it may take.
+    fn validate_cloning(&self) -> std::result::Result<(), String> {
         if !(self.bc_weight.is_finite() && self.bc_weight >= 0.0) {
             return Err(format!("bc_weight must be ≥ 0, got {}", self.bc_weight));
         }
@@ -265,10 +283,17 @@ impl SacConfig {
                 self.demo_fraction
             ));
         }
-        if let Some(t) = self.target_entropy
-            && !t.is_finite()
-        {
-            return Err(format!("target_entropy must be finite, got {t}"));
+        if let Some(f) = self.clone_successes_below {
+            if !(f.is_finite() && f > 0.0) {
+                return Err(format!(
+                    "clone_successes_below must be a positive force in N, got {f}"
+                ));
+            }
+            if self.bc_weight == 0.0 {
+                return Err(format!(
+                    "clone_successes_below = {f} needs bc_weight > 0 to clone the successes"
+                ));
+            }
         }
         Ok(())
     }
@@ -343,6 +368,14 @@ mod tests {
             ("actor_hidden = [100000000, 64]", "width 100000000 exceeds"),
             ("n_step = 0", "n_step must be at least 1"),
             ("n_step = 201", "n_step = 201 exceeds its upper bound 200"),
+            (
+                "bc_weight = 0.4\nclone_successes_below = -1.0",
+                "clone_successes_below must be a positive force in N, got -1",
+            ),
+            (
+                "clone_successes_below = 5.0",
+                "clone_successes_below = 5 needs bc_weight > 0",
+            ),
         ] {
             let err = SacConfig::from_toml_str(text, p).unwrap_err().to_string();
             assert!(err.contains(named), "{text}: {err}");

@@ -44,6 +44,9 @@ use crate::study::escape::StallEscape;
 
 /// Transitions reserved per demonstration episode (the arms' episodes end by 200).
 const DEMO_EPISODE_CAPACITY: usize = 1000;
+/// Smallest cloning store of a run with self-imitation (`clone_successes_below`), in
+/// transitions: about 600 insertions of the shipped agents' length.
+const SUCCESS_STORE_CAPACITY: usize = 50_000;
 
 /// Options of one training run.
 #[derive(Debug, Clone)]
@@ -577,6 +580,7 @@ fn open_buffers(
     meta: Option<&CheckpointMeta>,
     sizes: (usize, usize),
     capacity: usize,
+    cloned_successes: usize,
     opts: &TrainOptions,
 ) -> Result<(ReplayBuffer, ReplayBuffer, SetState)> {
     let restored = match (files, meta) {
@@ -596,11 +600,12 @@ fn open_buffers(
             SetState::default(),
         ),
     };
-    // Demonstrations live apart so that they are never overwritten and can be cloned.
+    // Demonstrations live apart from the replay so that they can be cloned. With
+    // self-imitation the run's own successes follow them, the oldest overwritten when full.
     let demos = match demos {
         Some(d) => d,
         None => ReplayBuffer::new(
-            (opts.demo_episodes * DEMO_EPISODE_CAPACITY).max(1),
+            (opts.demo_episodes * DEMO_EPISODE_CAPACITY).max(cloned_successes),
             sizes.0,
             sizes.1,
         )?,
@@ -631,8 +636,18 @@ impl<'a> Run<'a> {
             .buffer_size
             .min(opts.steps.max(1) as usize)
             .max(cfg.batch_size);
-        let (mut buffer, mut demos, set_state) =
-            open_buffers(files.as_ref(), meta.as_ref(), sizes, capacity, opts)?;
+        let cloned_successes = match cfg.clone_successes_below {
+            Some(_) => SUCCESS_STORE_CAPACITY,
+            None => 1,
+        };
+        let (mut buffer, mut demos, set_state) = open_buffers(
+            files.as_ref(),
+            meta.as_ref(),
+            sizes,
+            capacity,
+            cloned_successes,
+            opts,
+        )?;
         buffer.set_horizon(cfg.horizon());
         demos.set_horizon(cfg.horizon());
         let log = match &files {
@@ -769,6 +784,7 @@ impl<'a> Run<'a> {
             obs: env.reset(&mut self.rng)?,
             ret: 0.0,
             len: 0,
+            peak: 0.0,
         };
         for step in first_step..=self.opts.steps {
             self.step(env, step, &mut episode)?;
@@ -795,6 +811,7 @@ impl<'a> Run<'a> {
         self.buffer.push(transition(&ep.obs, &action, &s));
         ep.ret += s.reward as f64;
         ep.len += 1;
+        ep.peak = ep.peak.max(s.peak_force);
 
         // From scratch: learn after `learning_starts` (SB3: `num_timesteps > learning_starts`).
         // From a checkpoint: as soon as the fresh buffer holds one batch.
@@ -813,6 +830,7 @@ impl<'a> Run<'a> {
             ep.obs = env.reset(&mut self.rng)?;
             ep.ret = 0.0;
             ep.len = 0;
+            ep.peak = 0.0;
         } else {
             ep.obs = s.observation;
         }
@@ -861,6 +879,15 @@ impl<'a> Run<'a> {
     ) -> Result<()> {
         self.episodes += 1;
         let success = s.outcome == Some(Outcome::Success);
+        if success
+            && self
+                .cfg
+                .clone_successes_below
+                .is_some_and(|bound| ep.peak <= bound)
+        {
+            self.buffer
+                .copy_newest_into(ep.len as usize, &mut self.demos);
+        }
         self.recent.push_back((ep.ret, success));
         if self.recent.len() > 100 {
             self.recent.pop_front();
@@ -1153,6 +1180,8 @@ struct Episode {
     obs: Vec<f32>,
     ret: f64,
     len: u64,
+    /// The largest contact force of the episode so far (N).
+    peak: f32,
 }
 
 /// The first loss of `stats` that is NaN or infinite (the actor's and the entropy
