@@ -123,6 +123,10 @@ pub struct TrainArgs {
     /// fine-tuning, so the new robot's critic steers the actor. 0: off.
     #[arg(long)]
     pub critic_only_until: Option<u64>,
+    /// Leave the price of contact force out of the rewards learned from before this env step
+    /// (for fine-tuning: not while the actor relearns). 0: priced from the first step.
+    #[arg(long)]
+    pub force_price_from: Option<u64>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -445,6 +449,7 @@ fn recipe_of(args: &TrainArgs) -> Result<Recipe> {
     r.demo_episodes = args.demos.unwrap_or(r.demo_episodes);
     r.demo_noise = args.demo_noise.unwrap_or(r.demo_noise);
     r.critic_only_until = args.critic_only_until.unwrap_or(r.critic_only_until);
+    r.force_price_from = args.force_price_from.unwrap_or(r.force_price_from);
     r.task = args.task.as_ref().map_or(r.task, here);
     r.sac = args.config.as_ref().map_or(r.sac, here);
     Ok(r)

@@ -34,6 +34,8 @@ pub struct Step {
     pub outcome: Option<Outcome>,
     /// Largest contact force norm seen during this step, in newtons (0 where not applicable).
     pub peak_force: f32,
+    /// The part of `reward` that prices contact force (≤ 0; 0 in a task without the price).
+    pub force_cost: f32,
 }
 
 impl Step {

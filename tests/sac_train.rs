@@ -560,6 +560,8 @@ fn a_resume_mid_episode_cuts_the_stopped_episode_in_the_replay() {
 struct CyclingOutcomes {
     episode: u32,
     t: u32,
+    /// The price of contact force charged on every step (within the reward).
+    price: f32,
 }
 
 impl CyclingOutcomes {
@@ -596,11 +598,12 @@ impl Environment for CyclingOutcomes {
         };
         pegrl::Step {
             observation: vec![self.episode as f32, self.t as f32],
-            reward: (10 * self.episode + self.t) as f32,
+            reward: (10 * self.episode + self.t) as f32 - self.price,
             terminated: last && kind < 2,
             truncated: last && kind == 2,
             outcome: last.then_some(outcome),
             peak_force: if kind == 1 { 20.0 } else { 5.0 },
+            force_cost: -self.price,
         }
     }
 }
@@ -624,7 +627,11 @@ fn gentle_successes_join_the_cloning_store() {
             clone_successes_below: bound,
             ..tiny()
         };
-        let mut env = CyclingOutcomes { episode: 0, t: 0 };
+        let mut env = CyclingOutcomes {
+            episode: 0,
+            t: 0,
+            price: 0.0,
+        };
         train(&mut env, &config, &opts).unwrap();
         let demos = out.with_extension("demos");
         demos
@@ -645,4 +652,35 @@ fn gentle_successes_join_the_cloning_store() {
         .flat_map(|k| (1..=3).map(move |t| (3 * k, t, t == 3)))
         .collect();
     assert_eq!(rows, expected);
+}
+
+/// `force_price_from`: the transitions of earlier steps are stored without the step's price of
+/// contact force, the later ones with it.
+#[test]
+fn the_price_of_force_is_left_out_before_force_price_from() {
+    let dir = tmp_dir("force-price-from");
+    let out = dir.join("priced.mpk");
+    let mut opts = TrainOptions::new(90, 4);
+    opts.progress = false;
+    opts.out = Some(out.clone());
+    opts.eval_every = 0;
+    opts.eval_episodes = 1;
+    opts.demo_episodes = 0;
+    opts.force_price_from = 60;
+    let mut env = CyclingOutcomes {
+        episode: 0,
+        t: 0,
+        price: 0.5,
+    };
+    train(&mut env, &tiny(), &opts).unwrap();
+    let bytes = std::fs::read(out.with_extension("buffer")).unwrap();
+    let buffer = ReplayBuffer::from_bytes(&bytes).unwrap();
+    assert_eq!(buffer.len(), 90);
+    for i in 0..90u32 {
+        let (step, episode, t) = (i + 1, i / 3 + 1, i % 3 + 1);
+        let unpriced = (10 * episode + t) as f32;
+        let expected = if step < 60 { unpriced } else { unpriced - 0.5 };
+        let stored = buffer.transition(i as usize).unwrap().reward;
+        assert_eq!(stored, expected, "step {step}");
+    }
 }

@@ -502,3 +502,31 @@ fn the_reflex_caps_a_hard_press_that_the_tick_rate_cannot() {
         );
     }
 }
+
+/// Each step names the price of contact force within its reward, and over a press those prices
+/// add up to α per newton of the episode's peak above the soft limit.
+#[test]
+fn a_press_pays_its_price_of_force_per_newton_of_its_peak() {
+    let mut task = task();
+    task.reward.force_limit = 1e4;
+    task.reward.force_soft_limit = 5.0;
+    task.reward.alpha_force_excess = 0.5;
+    task.physics.reflex_force = 0.0;
+    task.controller.delta = [0.01; 3];
+    let mut e = PegInHoleEnv::by_name("ur5e", task).unwrap();
+    e.reset_eval(0).unwrap();
+    assert_eq!(hold(&mut e, Vector3::new(0.015, 0.0, 0.003), 20), None);
+    let mut paid = 0.0f64;
+    for _ in 0..5 {
+        let s = e.step(&[0.0, 0.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0]);
+        assert!(s.force_cost <= 0.0, "a price of {}", s.force_cost);
+        paid += f64::from(s.force_cost);
+    }
+    let peak = e.stats().peak_force;
+    assert!(peak > 50.0, "the press only reached {peak:.1} N");
+    let expected = -0.5 * (peak - 5.0);
+    assert!(
+        (paid - expected).abs() < 1e-3 * peak,
+        "paid {paid:.3}, expected {expected:.3}"
+    );
+}

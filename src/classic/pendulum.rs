@@ -119,6 +119,7 @@ impl Environment for Pendulum {
             truncated,
             outcome: truncated.then_some(Outcome::Timeout),
             peak_force: 0.0,
+            force_cost: 0.0,
         }
     }
 }

@@ -494,6 +494,7 @@ impl Environment for PegInHoleEnv {
                 truncated: false,
                 outcome: Some(Outcome::Unstable),
                 peak_force: 0.0,
+                force_cost: 0.0,
             };
         }
         let m = self.measure();
@@ -546,7 +547,7 @@ impl Environment for PegInHoleEnv {
         self.done = outcome.is_some();
         Step {
             observation,
-            reward: reward as f32,
+            reward: reward.total as f32,
             terminated: matches!(
                 outcome,
                 Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
@@ -554,6 +555,7 @@ impl Environment for PegInHoleEnv {
             truncated: outcome == Some(Outcome::Timeout),
             outcome,
             peak_force: peak as f32,
+            force_cost: reward.force_cost as f32,
         }
     }
 }

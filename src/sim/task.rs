@@ -140,17 +140,26 @@ pub struct StepMotion {
     pub episode_peak_after: f64,
 }
 
+/// A step's reward and the part of it that prices contact force.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReward {
+    pub total: f64,
+    /// The gentle-contact cost within `total` (≤ 0), so a training loop can leave it out.
+    pub force_cost: f64,
+}
+
 /// A step's reward: the dense cost, the shaping term, the gentle-contact cost, the step cost and the
-/// outcome's bonus or penalty. A non-finite sum counts as a collision.
-pub fn step_reward(task: &TaskConfig, m: &StepMotion, outcome: Option<Outcome>) -> f64 {
+/// outcome's bonus or penalty. A non-finite sum counts as a collision (and prices no force).
+pub fn step_reward(task: &TaskConfig, m: &StepMotion, outcome: Option<Outcome>) -> StepReward {
     let cfg = &task.reward;
     let terminal = matches!(
         outcome,
         Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
     );
-    let reward = dense_reward(cfg, &true_goal(task), &m.tip, &m.force_error)
+    let force_cost = force_excess_reward(cfg, m.episode_peak_before, m.episode_peak_after);
+    let total = dense_reward(cfg, &true_goal(task), &m.tip, &m.force_error)
         + shaping_reward(cfg, &m.tip_before, &m.tip, terminal)
-        + force_excess_reward(cfg, m.episode_peak_before, m.episode_peak_after)
+        + force_cost
         - cfg.step_cost
         + match outcome {
             Some(Outcome::Success) => cfg.success_bonus,
@@ -158,10 +167,13 @@ pub fn step_reward(task: &TaskConfig, m: &StepMotion, outcome: Option<Outcome>) 
             Some(Outcome::Timeout) => cfg.timeout_penalty,
             None => 0.0,
         };
-    if reward.is_finite() {
-        reward
+    if total.is_finite() && force_cost.is_finite() {
+        StepReward { total, force_cost }
     } else {
-        cfg.collision_penalty
+        StepReward {
+            total: cfg.collision_penalty,
+            force_cost: 0.0,
+        }
     }
 }
 
@@ -323,9 +335,10 @@ mod tests {
             episode_peak_before: 0.0,
             episode_peak_after: 0.0,
         };
-        assert_eq!(step_reward(&t, &m, None), t.reward.collision_penalty);
+        assert_eq!(step_reward(&t, &m, None).total, t.reward.collision_penalty);
         let still = StepMotion { tip: above, ..m };
-        let bonus = step_reward(&t, &still, Some(Outcome::Success)) - step_reward(&t, &still, None);
+        let bonus = step_reward(&t, &still, Some(Outcome::Success)).total
+            - step_reward(&t, &still, None).total;
         assert!((bonus - t.reward.success_bonus).abs() < 0.5, "{bonus}");
     }
 
@@ -341,12 +354,36 @@ mod tests {
             episode_peak_after: 0.4,
         };
         let outcomes = [None, Some(Outcome::Success), Some(Outcome::Timeout)];
-        let free: Vec<f64> = outcomes.iter().map(|&o| step_reward(&t, &m, o)).collect();
+        let free: Vec<f64> = outcomes
+            .iter()
+            .map(|&o| step_reward(&t, &m, o).total)
+            .collect();
         t.reward.step_cost = 0.25;
         for (&o, r) in outcomes.iter().zip(free) {
-            let cost = r - step_reward(&t, &m, o);
+            let cost = r - step_reward(&t, &m, o).total;
             assert!((cost - 0.25).abs() < 1e-12, "{o:?}: {cost}");
         }
+    }
+
+    #[test]
+    fn a_step_reward_names_its_price_of_force() {
+        let mut t = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+        t.reward.force_soft_limit = 5.0;
+        t.reward.alpha_force_excess = 2.0;
+        let above = Vector3::new(0.001, 0.0, 0.01);
+        let pressing = StepMotion {
+            tip_before: above,
+            tip: above,
+            force_error: Vector3::new(0.0, 0.0, 15.0),
+            episode_peak_before: 5.0,
+            episode_peak_after: 15.0,
+        };
+        let priced = step_reward(&t, &pressing, None);
+        assert!((priced.force_cost + 20.0).abs() < 1e-12, "{priced:?}");
+        t.reward.alpha_force_excess = 0.0;
+        let free = step_reward(&t, &pressing, None);
+        assert_eq!(free.force_cost, 0.0);
+        assert!((priced.total - priced.force_cost - free.total).abs() < 1e-12);
     }
 
     #[test]

@@ -69,6 +69,12 @@ pub struct Recipe {
     pub demo_noise: f64,
     /// Gradient steps up to this env step update the critics only (0: off).
     pub critic_only_until: u64,
+    /// Training steps before this env step leave the price of contact force out of their
+    /// rewards (`force_excess_reward`); from it on they carry the task's price. For fine-tuning:
+    /// the other robot's harder landings are not priced while its actor relearns (absent or 0:
+    /// priced from the first step; docs/experiments.md, 2026-12-18).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub force_price_from: u64,
     /// Task configuration file; a relative path is taken from the project root.
     pub task: PathBuf,
     /// SAC hyperparameter file; a relative path is taken from the project root.
@@ -91,10 +97,15 @@ impl Default for Recipe {
             demo_episodes: 50,
             demo_noise: 0.1,
             critic_only_until: 0,
+            force_price_from: 0,
             task: "configs/task.toml".into(),
             sac: "configs/sac.toml".into(),
         }
     }
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 /// Why `demo_episodes` is out of range, if it is (shared by the recipe and the loop's checks).

@@ -101,6 +101,9 @@ pub struct TrainOptions {
     /// entropy coefficient frozen). For fine-tuning: the other robot's critic is fitted to the
     /// new robot before it steers the actor (and filters the demonstrations to clone).
     pub critic_only_until: u64,
+    /// Transitions of env steps before this one are stored without the price of contact
+    /// force (`Step::force_cost`); 0: every transition carries it.
+    pub force_price_from: u64,
     /// With `resume`: continue even if `env_name` or `task_config` differ from the
     /// checkpoint's (otherwise refused, naming the stored values).
     pub accept_changes: bool,
@@ -109,12 +112,23 @@ pub struct TrainOptions {
     pub stop: Option<Arc<AtomicUsize>>,
 }
 
-/// The transition of one environment step from `obs` with `action` (SB3 `_store_transition`).
-fn transition<'a>(obs: &'a [f32], action: &'a [f32], s: &'a Step) -> Transition<'a> {
+/// The reward a training step learns from: the step's own, without its price of contact force
+/// before `force_price_from`.
+fn training_reward(s: &Step, step: u64, force_price_from: u64) -> f32 {
+    if step < force_price_from {
+        s.reward - s.force_cost
+    } else {
+        s.reward
+    }
+}
+
+/// The transition of one environment step from `obs` with `action` learning from `reward`
+/// (SB3 `_store_transition`).
+fn transition<'a>(obs: &'a [f32], action: &'a [f32], s: &'a Step, reward: f32) -> Transition<'a> {
     Transition {
         obs,
         action,
-        reward: s.reward,
+        reward,
         next_obs: &s.observation,
         terminated: s.terminated,
         truncated: s.truncated,
@@ -174,6 +188,7 @@ impl TrainOptions {
             demo_noise: recipe.demo_noise as f32,
             keep_best: false,
             critic_only_until: recipe.critic_only_until,
+            force_price_from: recipe.force_price_from,
             accept_changes: false,
             stop: None,
         }
@@ -749,8 +764,9 @@ impl<'a> Run<'a> {
             let s = env.step(&action);
             let step = self.start_step + self.demo_steps + 1;
             check_finite_step(&obs, &s, step)?;
-            self.demos.push(transition(&obs, &action, &s));
-            ret += s.reward as f64;
+            let reward = training_reward(&s, step, self.opts.force_price_from);
+            self.demos.push(transition(&obs, &action, &s, reward));
+            ret += reward as f64;
             len += 1;
             self.demo_steps += 1;
             if s.done() {
@@ -808,8 +824,9 @@ impl<'a> Run<'a> {
         };
         let s = env.step(&action);
         check_finite_step(&ep.obs, &s, step)?;
-        self.buffer.push(transition(&ep.obs, &action, &s));
-        ep.ret += s.reward as f64;
+        let reward = training_reward(&s, step, self.opts.force_price_from);
+        self.buffer.push(transition(&ep.obs, &action, &s, reward));
+        ep.ret += reward as f64;
         ep.len += 1;
         ep.peak = ep.peak.max(s.peak_force);
 
@@ -1204,7 +1221,7 @@ fn non_finite_loss(stats: &UpdateStats, critic_only: bool) -> Option<String> {
 /// that samples it.
 fn check_finite_step(obs: &[f32], s: &crate::env::Step, step: u64) -> Result<()> {
     let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-    if finite(obs) && finite(&s.observation) && s.reward.is_finite() {
+    if finite(obs) && finite(&s.observation) && s.reward.is_finite() && s.force_cost.is_finite() {
         Ok(())
     } else {
         Err(Error::Simulation(format!(
