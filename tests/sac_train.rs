@@ -565,6 +565,25 @@ struct CyclingOutcomes {
 }
 
 impl CyclingOutcomes {
+    fn new(price: f32) -> Self {
+        Self {
+            episode: 0,
+            t: 0,
+            price,
+        }
+    }
+
+    /// A quiet run of `steps` on this environment into `out`: no evaluations, no demonstrations.
+    fn options(steps: u64, out: &std::path::Path) -> TrainOptions {
+        let mut opts = TrainOptions::new(steps, 4);
+        opts.progress = false;
+        opts.out = Some(out.to_path_buf());
+        opts.eval_every = 0;
+        opts.eval_episodes = 1;
+        opts.demo_episodes = 0;
+        opts
+    }
+
     fn begin(&mut self, episode: u32) -> Vec<f32> {
         (self.episode, self.t) = (episode, 0);
         vec![episode as f32, 0.0]
@@ -616,23 +635,13 @@ fn gentle_successes_join_the_cloning_store() {
     let dir = tmp_dir("clone-successes");
     let run = |name: &str, bound: Option<f32>| {
         let out = dir.join(format!("{name}.mpk"));
-        let mut opts = TrainOptions::new(150, 4);
-        opts.progress = false;
-        opts.out = Some(out.clone());
-        opts.eval_every = 0;
-        opts.eval_episodes = 1;
-        opts.demo_episodes = 0;
+        let opts = CyclingOutcomes::options(150, &out);
         let config = SacConfig {
             bc_weight: 0.4,
             clone_successes_below: bound,
             ..tiny()
         };
-        let mut env = CyclingOutcomes {
-            episode: 0,
-            t: 0,
-            price: 0.0,
-        };
-        train(&mut env, &config, &opts).unwrap();
+        train(&mut CyclingOutcomes::new(0.0), &config, &opts).unwrap();
         let demos = out.with_extension("demos");
         demos
             .is_file()
@@ -660,19 +669,9 @@ fn gentle_successes_join_the_cloning_store() {
 fn the_price_of_force_is_left_out_before_force_price_from() {
     let dir = tmp_dir("force-price-from");
     let out = dir.join("priced.mpk");
-    let mut opts = TrainOptions::new(90, 4);
-    opts.progress = false;
-    opts.out = Some(out.clone());
-    opts.eval_every = 0;
-    opts.eval_episodes = 1;
-    opts.demo_episodes = 0;
+    let mut opts = CyclingOutcomes::options(90, &out);
     opts.force_price_from = 60;
-    let mut env = CyclingOutcomes {
-        episode: 0,
-        t: 0,
-        price: 0.5,
-    };
-    train(&mut env, &tiny(), &opts).unwrap();
+    train(&mut CyclingOutcomes::new(0.5), &tiny(), &opts).unwrap();
     let bytes = std::fs::read(out.with_extension("buffer")).unwrap();
     let buffer = ReplayBuffer::from_bytes(&bytes).unwrap();
     assert_eq!(buffer.len(), 90);
