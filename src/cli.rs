@@ -94,7 +94,8 @@ pub struct TrainArgs {
     /// With --init: keep the checkpoint's optimizer moments.
     #[arg(long)]
     pub keep_optimizer: bool,
-    /// With --resume: continue even if --robot or --task differ from the checkpoint's.
+    /// With --resume: continue even if --robot, --task, --critic-only-until or
+    /// --force-price-from differ from the checkpoint's.
     #[arg(long)]
     pub accept_changes: bool,
     /// Periodic deterministic evaluation every N steps.

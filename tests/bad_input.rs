@@ -779,6 +779,10 @@ fn damaged_runs_and_checkpoints_are_refused_naming_the_part() {
             "physics.substeps: 10 stored, 20 given",
         ),
         with(
+            resume(&copy("schedule", &|_| {}), &["--force-price-from", "150"]),
+            "force_price_from: 0 stored, 150 given (pass --accept-changes",
+        ),
+        with(
             resume(&copy("nobuf", &remove("buffer")), &[]),
             "run.buffer is missing",
         ),

@@ -127,7 +127,13 @@ pub fn validation_episodes_error(n: usize) -> Option<String> {
 /// The env step up to which a recipe as stored in a checkpoint (parsed, possibly of an older
 /// format, so read by key) updated the critics only; 0 without one.
 pub fn stored_critic_only_until(recipe: Option<&toml::Table>) -> u64 {
-    (recipe.and_then(|r| r.get("critic_only_until")?.as_integer())).map_or(0, |v| v.max(0) as u64)
+    stored_step(recipe, "critic_only_until")
+}
+
+/// The env step a stored recipe (read by key, as [`stored_critic_only_until`]) gives under
+/// `key`; 0 when absent, which is every such key's default.
+pub fn stored_step(recipe: Option<&toml::Table>, key: &str) -> u64 {
+    (recipe.and_then(|r| r.get(key)?.as_integer())).map_or(0, |v| v.max(0) as u64)
 }
 
 /// Why `demo_noise` is out of range, if it is.

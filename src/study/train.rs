@@ -29,7 +29,9 @@ use serde::{Deserialize, Serialize};
 
 use super::eval::{EvalReport, evaluate, validate};
 use super::pick::{Front, Validation};
-use super::recipe::{Recipe, demo_episodes_error, demo_noise_error, validation_episodes_error};
+use super::recipe::{
+    Recipe, demo_episodes_error, demo_noise_error, stored_step, validation_episodes_error,
+};
 use super::run_files::{RunFiles, SetState};
 use crate::config::ObservationConfig;
 use crate::durable::RunLock;
@@ -439,7 +441,29 @@ fn check_same_run(meta: &CheckpointMeta, opts: &TrainOptions, out: &Path) -> Res
             out.display()
         )));
     }
+    if let Some(diff) = schedule_difference(meta.recipe.as_deref(), opts) {
+        return Err(Error::Invalid(format!(
+            "cannot resume: the schedule differs from the one {} was trained with: {diff} ({hint})",
+            out.display()
+        )));
+    }
     Ok(())
+}
+
+/// The first learning-schedule step that differs between a stored recipe and the run's
+/// options, as "force_price_from: 15000 stored, 0 given"; `None` without a stored recipe.
+/// Changed mid-run, either would relabel steps already taken under the other value.
+fn schedule_difference(stored: Option<&str>, opts: &TrainOptions) -> Option<String> {
+    let table = toml::from_str::<toml::Table>(stored?).ok()?;
+    [
+        ("critic_only_until", opts.critic_only_until),
+        ("force_price_from", opts.force_price_from),
+    ]
+    .into_iter()
+    .find_map(|(key, given)| {
+        let stored = stored_step(Some(&table), key);
+        (stored != given).then(|| format!("{key}: {stored} stored, {given} given"))
+    })
 }
 
 /// A task text as this build writes it, when it is one: a run recorded before an optional
