@@ -42,6 +42,7 @@ use crate::sac::{
     Backend, Batch, Deterministic, LoadOptions, OnlineMean, ReplayBuffer, SacAgent, SacConfig,
     Transition, UpdateStats,
 };
+use crate::sim::task::OBSERVATION_SIZE;
 use crate::study::escape::StallEscape;
 
 /// Transitions reserved per demonstration episode (the arms' episodes end by 200).
@@ -373,6 +374,13 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
     }
     if opts.resume && opts.init.is_some() {
         return Err(Error::Invalid("resume and init cannot be combined".into()));
+    }
+    // The escape reads the goal error and the force from a peg-in-hole observation.
+    if opts.eval_escape.is_some() && env.observation_size() != OBSERVATION_SIZE {
+        return Err(Error::Invalid(format!(
+            "the stall escape needs a peg-in-hole environment (observations of {OBSERVATION_SIZE}), not one of {}",
+            env.observation_size()
+        )));
     }
     if opts.resume && opts.out.is_none() {
         return Err(Error::Invalid(
@@ -1416,6 +1424,24 @@ mod tests {
         );
         assert_eq!(last_episode(&log), 2);
         assert_eq!(last_episode(CSV_HEADER), 0);
+    }
+
+    #[test]
+    fn the_stall_escape_is_refused_on_an_environment_without_peg_observations() {
+        let env = crate::classic::pendulum::Pendulum::new(2);
+        let task = crate::config::TaskConfig::load(&crate::config::TaskConfig::default_path());
+        let opts = TrainOptions {
+            eval_escape: Some(task.unwrap().observation),
+            eval_episodes: 1,
+            ..TrainOptions::new(10, 0)
+        };
+        let err = check_options(&env, &SacConfig::default(), &opts).unwrap_err();
+        assert!(err.to_string().contains("not one of 3"), "{err}");
+        let plain = TrainOptions {
+            eval_escape: None,
+            ..opts
+        };
+        assert!(check_options(&env, &SacConfig::default(), &plain).is_ok());
     }
 
     #[test]
