@@ -67,6 +67,9 @@ pub struct RunResult {
     pub first_95_learning: Option<f64>,
     /// Lowest periodic evaluation after `first_95`, %.
     pub min_after_95: Option<f64>,
+    /// Lowest periodic evaluation after `first_95_learning`, %: a fine-tune's drop when its
+    /// actor starts is left out here and counted in `min_after_95`.
+    pub min_after_95_learning: Option<f64>,
     /// Lowest periodic evaluation with the stall escape after `first_95`, % (logs that have
     /// "eval_escape" rows).
     pub min_after_95_escape: Option<f64>,
@@ -146,6 +149,8 @@ pub fn evaluate_run(
         |points: &[(f64, f64)]| first_95.and_then(|from| TrainingCurve::lowest_after(points, from));
     let min_after_95 = lowest(&curve.eval_success);
     let min_after_95_escape = lowest(&curve.escape_success);
+    let min_after_95_learning =
+        first_95_learning.and_then(|from| TrainingCurve::lowest_after(&curve.eval_success, from));
     Ok(RunResult {
         name: name.to_string(),
         seed,
@@ -157,6 +162,7 @@ pub fn evaluate_run(
         first_95,
         first_95_learning,
         min_after_95,
+        min_after_95_learning,
         min_after_95_escape,
         fine_tuned,
         curve,
@@ -215,6 +221,8 @@ pub struct RecipeSpread {
     pub seeds_reaching_95: usize,
     /// Lowest evaluation after first reaching 95 %, over those seeds.
     pub min_after_95: Option<f64>,
+    /// The same after each seed's first 95 % once its actor learns.
+    pub min_after_95_learning: Option<f64>,
     /// The same with the stall escape, over the seeds whose logs have it.
     pub min_after_95_escape: Option<f64>,
     /// For a fine-tuning recipe: per seed, its first 95 % over that of the run from scratch on
@@ -274,6 +282,9 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 first_95: Spread::of(&first),
                 seeds_reaching_95: first.len(),
                 min_after_95: mine.iter().filter_map(|r| r.min_after_95).reduce(f64::min),
+                min_after_95_learning: (mine.iter())
+                    .filter_map(|r| r.min_after_95_learning)
+                    .reduce(f64::min),
                 min_after_95_escape: (mine.iter())
                     .filter_map(|r| r.min_after_95_escape)
                     .reduce(f64::min),
@@ -309,7 +320,11 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             r.last.success_pct,
             r.other_arm.success_pct,
             first_95_cell(r),
-            lowest_cell(r.min_after_95, r.min_after_95_escape),
+            lowest_cells(
+                r.min_after_95,
+                r.min_after_95_escape,
+                r.min_after_95_learning
+            ),
         );
     }
     s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
@@ -345,7 +360,11 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             sp(&r.first_95, 0, false),
             r.seeds_reaching_95,
             r.seeds,
-            lowest_cell(r.min_after_95, r.min_after_95_escape),
+            lowest_cells(
+                r.min_after_95,
+                r.min_after_95_escape,
+                r.min_after_95_learning
+            ),
             ratio,
         );
     }
@@ -369,6 +388,16 @@ fn lowest_cell(mean: Option<f64>, escape: Option<f64>) -> String {
         (Some(m), Some(e)) => format!("{m:.0} % (escape {e:.0} %)"),
         (Some(m), None) => format!("{m:.0} %"),
         (None, _) => "–".into(),
+    }
+}
+
+/// [`lowest_cell`], and the lowest after the first 95 % once the actor learns beside it when
+/// that differs (a fine-tune's drop when its actor starts): `10 % (escape 10 %); learning 96 %`.
+fn lowest_cells(mean: Option<f64>, escape: Option<f64>, learning: Option<f64>) -> String {
+    let cell = lowest_cell(mean, escape);
+    match learning {
+        Some(l) if Some(l) != mean => format!("{cell}; learning {l:.0} %"),
+        _ => cell,
     }
 }
 
@@ -487,6 +516,7 @@ mod tests {
             first_95,
             first_95_learning: first_95,
             min_after_95: None,
+            min_after_95_learning: None,
             min_after_95_escape: None,
             fine_tuned,
             curve: TrainingCurve::default(),
@@ -582,6 +612,35 @@ mod tests {
         assert_eq!(lowest_cell(Some(0.0), Some(96.0)), "0 % (escape 96 %)");
         assert_eq!(lowest_cell(Some(74.0), None), "74 %");
         assert_eq!(lowest_cell(None, Some(96.0)), "–");
+    }
+
+    /// A fine-tune at 98 % zero-shot, 10 % when its actor starts, 96 % after: both lowest
+    /// evaluations are reported, per run and per recipe.
+    #[test]
+    fn a_fine_tunes_drop_when_its_actor_starts_is_reported_beside_the_lowest_after_it() {
+        let curve = TrainingCurve {
+            eval_success: vec![
+                (5_000.0, 98.0),
+                (10_000.0, 10.0),
+                (15_000.0, 96.0),
+                (20_000.0, 98.0),
+            ],
+            ..TrainingCurve::default()
+        };
+        let mut tune = run("panda_from_ur5e", 0, true, curve.first_reaching(95.0));
+        tune.first_95_learning = curve.first_reaching_after(95.0, 10_000.0);
+        tune.min_after_95 = TrainingCurve::lowest_after(&curve.eval_success, 5_000.0);
+        tune.min_after_95_learning = TrainingCurve::lowest_after(&curve.eval_success, 15_000.0);
+        assert_eq!(
+            (tune.min_after_95, tune.min_after_95_learning),
+            (Some(10.0), Some(98.0))
+        );
+        let runs = [run("panda", 0, false, Some(40_000.0)), tune];
+        let spreads = spreads(&runs);
+        assert_eq!(spreads[1].min_after_95_learning, Some(98.0));
+        let md = markdown(&runs, &spreads, 100);
+        assert_eq!(md.matches("| 10 %; learning 98 % |").count(), 2, "{md}");
+        assert_eq!(lowest_cells(Some(70.0), None, Some(70.0)), "70 %");
     }
 
     #[test]
