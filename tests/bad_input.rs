@@ -483,6 +483,10 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             args: train(&["--resume", "--init", &existing], &out("a.mpk")),
             names: "--resume and --init cannot be combined".into(),
         },
+        Case {
+            args: train(&["--pick-gentlest-within", "nan"], &out("p.mpk")),
+            names: "pick_gentlest_within NaN must be in [0, 50]".into(),
+        },
     ];
     let recipe = shipped("recipes/ur5e.toml");
     for (key, value, names) in [
@@ -515,6 +519,11 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "validation_episodes",
             toml::Value::Integer(20_000),
             "validation_episodes = 20000 exceeds its upper bound 10000",
+        ),
+        (
+            "pick_gentlest_within",
+            toml::Value::Float(-1.0),
+            "pick_gentlest_within = -1 must be in [0, 50] (mean validation steps)",
         ),
     ] {
         let p = write(

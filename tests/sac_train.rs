@@ -370,6 +370,8 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
     // a tie keeps the earlier agent.
     assert_eq!(step, 200);
     assert!(valid[0].starts_with("valid,200,"));
+    // The pick records its validation's mean peak contact force (none on the pendulum).
+    assert_eq!(record["mean_peak_force"].as_f64(), Some(0.0), "{record}");
     // The kept candidates are the pick alone (every later agent ties and is dominated), and
     // the best agent is its bytes.
     let candidates = out.with_extension("candidates");
@@ -392,6 +394,7 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
     let picked = std::fs::read(&best).unwrap();
     opts.steps = 800;
     opts.resume = true;
+    opts.pick_gentlest_within = 2.0;
     train(&mut env, &tiny(), &opts).unwrap();
     assert_eq!(std::fs::read(candidates.join("200.mpk")).unwrap(), picked);
     assert_eq!(std::fs::read(&best).unwrap(), picked);
@@ -400,6 +403,8 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
             .unwrap();
     assert_eq!(record["step"].as_u64(), Some(200));
     assert!(record["front"].is_object(), "{record}");
+    // The resumed run's front picks by the tolerance it was resumed with.
+    assert_eq!(record["front"]["gentlest_within"].as_f64(), Some(2.0));
 
     // Validation starts are not the test starts.
     let mut agent_policy = |o: &[f32]| vec![-o[2].clamp(-1.0, 1.0)];

@@ -18,6 +18,8 @@ pub const MAX_DEMO_NOISE: f32 = 1.0;
 /// Upper bound of `validation_episodes`: 10,000 episodes take about half an hour on one core
 /// at every periodic evaluation, more than any run would spend.
 pub const MAX_VALIDATION_EPISODES: usize = 10_000;
+/// Upper bound of `pick_gentlest_within`, in mean validation steps (an episode's limit is 200).
+pub const MAX_GENTLEST_WITHIN: f64 = 50.0;
 
 /// The scripted search whose episodes are the demonstrations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -75,6 +77,10 @@ pub struct Recipe {
     /// priced from the first step; docs/experiments.md, 2026-12-18).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub force_price_from: u64,
+    /// The pick keeps the agent with the lowest mean peak force among those within this many
+    /// mean validation steps of the fastest (`crate::study::pick`; absent or 0: the fastest).
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub pick_gentlest_within: f64,
     /// Task configuration file; a relative path is taken from the project root.
     pub task: PathBuf,
     /// SAC hyperparameter file; a relative path is taken from the project root.
@@ -98,6 +104,7 @@ impl Default for Recipe {
             demo_noise: 0.1,
             critic_only_until: 0,
             force_price_from: 0,
+            pick_gentlest_within: 0.0,
             task: "configs/task.toml".into(),
             sac: "configs/sac.toml".into(),
         }
@@ -106,6 +113,16 @@ impl Default for Recipe {
 
 fn is_zero(v: &u64) -> bool {
     *v == 0
+}
+
+fn is_zero_f64(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// Why a `pick_gentlest_within` is out of range, if it is.
+pub fn gentlest_within_error(steps: f64) -> Option<String> {
+    (!(0.0..=MAX_GENTLEST_WITHIN).contains(&steps))
+        .then(|| format!("{steps} must be in [0, {MAX_GENTLEST_WITHIN}] (mean validation steps)"))
 }
 
 /// Why `demo_episodes` is out of range, if it is (shared by the recipe and the loop's checks).
@@ -219,6 +236,9 @@ impl Recipe {
         }
         if let Some(e) = demo_noise_error(self.demo_noise as f32) {
             return Err(bad(format!("demo_noise = {e}")));
+        }
+        if let Some(e) = gentlest_within_error(self.pick_gentlest_within) {
+            return Err(bad(format!("pick_gentlest_within = {e}")));
         }
         Ok(())
     }

@@ -30,7 +30,8 @@ use serde::{Deserialize, Serialize};
 use super::eval::{EvalReport, evaluate, validate};
 use super::pick::{Front, Validation};
 use super::recipe::{
-    Recipe, demo_episodes_error, demo_noise_error, stored_step, validation_episodes_error,
+    Recipe, demo_episodes_error, demo_noise_error, gentlest_within_error, stored_step,
+    validation_episodes_error,
 };
 use super::run_files::{RunFiles, SetState};
 use crate::config::ObservationConfig;
@@ -107,6 +108,9 @@ pub struct TrainOptions {
     /// Transitions of env steps before this one are stored without the price of contact
     /// force (`Step::force_cost`); 0: every transition carries it.
     pub force_price_from: u64,
+    /// The pick keeps the gentlest agent within this many mean validation steps of the
+    /// fastest (`Recipe::pick_gentlest_within`; 0: the fastest).
+    pub pick_gentlest_within: f64,
     /// With `resume`: continue even if `env_name` or `task_config` differ from the
     /// checkpoint's (otherwise refused, naming the stored values).
     pub accept_changes: bool,
@@ -192,6 +196,7 @@ impl TrainOptions {
             keep_best: false,
             critic_only_until: recipe.critic_only_until,
             force_price_from: recipe.force_price_from,
+            pick_gentlest_within: recipe.pick_gentlest_within,
             accept_changes: false,
             stop: None,
         }
@@ -358,6 +363,9 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
             opts.eval_episodes,
             env.eval_starts()
         )));
+    }
+    if let Some(e) = gentlest_within_error(opts.pick_gentlest_within) {
+        return Err(Error::Invalid(format!("pick_gentlest_within {e}")));
     }
     if let Some(e) = opts.validation_episodes.and_then(validation_episodes_error) {
         return Err(Error::Invalid(format!("validation_episodes {e}")));
@@ -706,8 +714,10 @@ impl<'a> Run<'a> {
                 .transpose()?,
         };
         let front = match &files {
-            Some(f) if opts.resume && f.best_json.is_file() => resume_front(f, start_step)?,
-            _ => Front::default(),
+            Some(f) if opts.resume && f.best_json.is_file() => {
+                resume_front(f, start_step, opts.pick_gentlest_within)?
+            }
+            _ => Front::new(opts.pick_gentlest_within),
         };
         // A resumed run numbers its episodes on from the log's, demonstrations included.
         let episodes = match &log {
@@ -1328,6 +1338,7 @@ fn keep_if_picked(
         success_pct: v.success_rate_pct,
         mean_steps: v.mean_steps,
         collisions: Some(v.collisions),
+        mean_peak_force: Some(v.mean_peak_force),
     });
     if offer.keep_new {
         agent.save(&files.candidate(info.env_steps), info)?; // creates the folder
@@ -1364,10 +1375,12 @@ fn read_best(path: &Path) -> Result<BestRecord> {
 /// The front of a run resumed at env step `resumed_at`, matched to the candidate files on
 /// disk. A record from before fronts were kept holds only its pick. The pick's weights are
 /// always `<out>.best.mpk`; a kept agent whose file is gone can no longer be chosen, and one
-/// validated after the checkpoint is validated again, so both leave the front.
-fn resume_front(files: &RunFiles, resumed_at: u64) -> Result<Front> {
+/// validated after the checkpoint is validated again, so both leave the front. The pick
+/// follows the resumed run's `gentlest_within`.
+fn resume_front(files: &RunFiles, resumed_at: u64, gentlest_within: f64) -> Result<Front> {
     let record = read_best(&files.best_json)?;
     let mut front = record.front.unwrap_or_else(|| Front::of(record.pick));
+    front.gentlest_within = gentlest_within;
     let pick_file = files.candidate(record.pick.step);
     if !pick_file.is_file() {
         let bytes = crate::durable::read_regular(&files.best)?;
