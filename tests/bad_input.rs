@@ -792,6 +792,10 @@ fn damaged_runs_and_checkpoints_are_refused_naming_the_part() {
             "force_price_from: 0 stored, 150 given (pass --accept-changes",
         ),
         with(
+            resume(&copy("pick", &|_| {}), &["--pick-gentlest-within", "2"]),
+            "pick_gentlest_within: 0 stored, 2 given (pass --accept-changes",
+        ),
+        with(
             resume(&copy("nobuf", &remove("buffer")), &[]),
             "run.buffer is missing",
         ),

@@ -395,6 +395,7 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
     opts.steps = 800;
     opts.resume = true;
     opts.pick_gentlest_within = 2.0;
+    opts.accept_changes = true; // a changed pick is refused without it
     train(&mut env, &tiny(), &opts).unwrap();
     assert_eq!(std::fs::read(candidates.join("200.mpk")).unwrap(), picked);
     assert_eq!(std::fs::read(&best).unwrap(), picked);
@@ -405,6 +406,10 @@ fn keep_best_validates_apart_from_the_test_starts_and_keeps_the_best() {
     assert!(record["front"].is_object(), "{record}");
     // The resumed run's front picks by the tolerance it was resumed with.
     assert_eq!(record["front"]["gentlest_within"].as_f64(), Some(2.0));
+    assert_eq!(
+        read_meta(&best).unwrap().env_steps,
+        record["step"].as_u64().unwrap()
+    );
 
     // Validation starts are not the test starts.
     let mut agent_policy = |o: &[f32]| vec![-o[2].clamp(-1.0, 1.0)];

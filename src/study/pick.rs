@@ -10,8 +10,9 @@
 //!
 //! With a steps tolerance (the recipe's `pick_gentlest_within`), agents within that many mean
 //! validation steps of the fastest eligible one tie too, and the one with the lowest mean peak
-//! contact force is kept: fewest steps alone let a fine-tune keep 12.2 N where its agents
-//! 0.1–2 steps slower pressed less (docs/experiments.md, 2026-12-24).
+//! contact force is kept: by fewest steps alone a fine-tune kept an agent at 12.2 N whose
+//! run ended at 7.5 N, and its front held two agents 2 steps apart (docs/experiments.md,
+//! 2026-12-24).
 //!
 //! Online, the rule needs every agent that could still be the pick once a later validation
 //! raises the best: the [`Front`] keeps those not dominated (another has at least the success
@@ -78,7 +79,7 @@ fn fewer_steps_then_earlier(a: &Validation, b: &Validation) -> std::cmp::Orderin
         .then(a.step.cmp(&b.step))
 }
 
-/// Among agents tied on steps: lower force, then fewer steps, then earlier.
+/// Among agents within the steps tolerance: lower force, then fewer steps, then earlier.
 fn gentler_then_faster(a: &Validation, b: &Validation) -> std::cmp::Ordering {
     a.force()
         .total_cmp(&b.force())
@@ -118,7 +119,7 @@ impl Front {
         if self.gentlest_within == 0.0 {
             return faster;
         }
-        faster && a.force() <= b.force() && gentler_then_faster(a, b).is_le()
+        faster && gentler_then_faster(a, b).is_le()
     }
 
     /// Best validation success seen in the run.
@@ -230,7 +231,7 @@ mod tests {
 
     #[test]
     fn the_gentlest_agent_within_the_steps_tolerance_is_kept() {
-        // Fine-tune seed 2's last validations, forces as its agents pressed on the Panda.
+        // Illustrative: a fast agent that presses hard, gentler ones up to 4.9 steps slower.
         let vals = [
             vf(107, 98.0, 52.4, 9.0),
             vf(115, 97.5, 50.4, 12.2),

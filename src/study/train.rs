@@ -463,7 +463,26 @@ fn check_same_run(meta: &CheckpointMeta, opts: &TrainOptions, out: &Path) -> Res
             out.display()
         )));
     }
+    let stored = stored_gentlest_within(meta.recipe.as_deref());
+    if stored != opts.pick_gentlest_within {
+        // The front of one rule may have dropped the agent the other would pick.
+        return Err(Error::Invalid(format!(
+            "cannot resume: the pick differs from the one {} was trained with: \
+             pick_gentlest_within: {stored} stored, {} given ({hint})",
+            out.display(),
+            opts.pick_gentlest_within
+        )));
+    }
     Ok(())
+}
+
+/// The pick's steps tolerance of a stored recipe (read by key); 0 when absent or unreadable.
+fn stored_gentlest_within(stored: Option<&str>) -> f64 {
+    let table = stored.and_then(|s| toml::from_str::<toml::Table>(s).ok());
+    let value = table.as_ref().and_then(|t| t.get("pick_gentlest_within"));
+    value
+        .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+        .unwrap_or(0.0)
 }
 
 /// The first learning-schedule step that differs between a stored recipe and the run's
@@ -1350,17 +1369,21 @@ fn keep_if_picked(
         let bytes = crate::durable::read_regular(&files.candidate(pick.step))?;
         crate::durable::write_atomic(&files.best, &bytes)?;
     }
+    write_best_record(files, front, pick)?;
+    for step in offer.dropped {
+        crate::durable::remove_if_present(&files.candidate(step))?;
+    }
+    Ok(())
+}
+
+fn write_best_record(files: &RunFiles, front: &Front, pick: Validation) -> Result<()> {
     let record = BestRecord {
         pick,
         front: Some(front.clone()),
     };
     let json = serde_json::to_vec_pretty(&record)
         .map_err(|e| Error::Invalid(format!("best record: {e}")))?;
-    crate::durable::write_atomic(&files.best_json, &json)?;
-    for step in offer.dropped {
-        crate::durable::remove_if_present(&files.candidate(step))?;
-    }
-    Ok(())
+    crate::durable::write_atomic(&files.best_json, &json)
 }
 
 fn read_best(path: &Path) -> Result<BestRecord> {
@@ -1376,7 +1399,7 @@ fn read_best(path: &Path) -> Result<BestRecord> {
 /// disk. A record from before fronts were kept holds only its pick. The pick's weights are
 /// always `<out>.best.mpk`; a kept agent whose file is gone can no longer be chosen, and one
 /// validated after the checkpoint is validated again, so both leave the front. The pick
-/// follows the resumed run's `gentlest_within`.
+/// follows the resumed run's `gentlest_within` (changed only with `--accept-changes`).
 fn resume_front(files: &RunFiles, resumed_at: u64, gentlest_within: f64) -> Result<Front> {
     let record = read_best(&files.best_json)?;
     let mut front = record.front.unwrap_or_else(|| Front::of(record.pick));
@@ -1389,11 +1412,12 @@ fn resume_front(files: &RunFiles, resumed_at: u64, gentlest_within: f64) -> Resu
     front
         .members
         .retain(|m| m.step <= resumed_at && files.candidate(m.step).is_file());
-    if let Some(p) = front.pick()
+    if let Some(&p) = front.pick()
         && p.step != record.pick.step
     {
         let bytes = crate::durable::read_regular(&files.candidate(p.step))?;
         crate::durable::write_atomic(&files.best, &bytes)?;
+        write_best_record(files, &front, p)?; // the record names the weights it now holds
     }
     // A kill between saving a candidate and recording it leaves a file no front names.
     let named: Vec<PathBuf> = front
