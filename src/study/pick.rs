@@ -65,12 +65,13 @@ pub struct Offer {
     pub dropped: Vec<u64>,
 }
 
-fn fewer_collisions_then_steps(a: &Validation, b: &Validation) -> std::cmp::Ordering {
+/// Among agents of a run without a success: fewer collisions, then fewer steps, then earlier.
+fn crashes_less(a: &Validation, b: &Validation) -> std::cmp::Ordering {
     let collisions = match (a.collisions, b.collisions) {
         (Some(x), Some(y)) => x.cmp(&y),
         _ => std::cmp::Ordering::Equal,
     };
-    collisions.then(a.mean_steps.total_cmp(&b.mean_steps))
+    collisions.then(fewer_steps_then_earlier(a, b))
 }
 
 fn fewer_steps_then_earlier(a: &Validation, b: &Validation) -> std::cmp::Ordering {
@@ -111,9 +112,7 @@ impl Front {
     /// Whether `a` makes `b` useless: whenever `b` is eligible `a` is, and `a` ranks first.
     fn dominates(&self, best: f64, a: &Validation, b: &Validation) -> bool {
         if best <= 0.0 {
-            return fewer_collisions_then_steps(a, b)
-                .then(a.step.cmp(&b.step))
-                .is_le();
+            return crashes_less(a, b).is_le();
         }
         let faster = a.success_pct >= b.success_pct && fewer_steps_then_earlier(a, b).is_le();
         if self.gentlest_within == 0.0 {
@@ -154,10 +153,7 @@ impl Front {
     /// steps tolerance, the gentlest of those within it of the fewest.
     pub fn pick(&self) -> Option<&Validation> {
         if self.best_success_pct() <= 0.0 {
-            return self
-                .members
-                .iter()
-                .min_by(|a, b| fewer_collisions_then_steps(a, b).then(a.step.cmp(&b.step)));
+            return self.members.iter().min_by(|a, b| crashes_less(a, b));
         }
         let fastest = self
             .members
@@ -213,10 +209,7 @@ mod tests {
         let best = vals.iter().map(|m| m.success_pct).fold(0.0, f64::max);
         let all: Vec<Validation> = vals.iter().copied().filter(|m| eligible(best, m)).collect();
         if best <= 0.0 {
-            let p = all
-                .iter()
-                .min_by(|a, b| fewer_collisions_then_steps(a, b).then(a.step.cmp(&b.step)));
-            return p.map(|p| p.step);
+            return all.iter().min_by(|a, b| crashes_less(a, b)).map(|p| p.step);
         }
         let fastest = all.iter().min_by(|a, b| fewer_steps_then_earlier(a, b))?;
         if gentlest_within == 0.0 {
