@@ -153,6 +153,15 @@ pub fn stored_step(recipe: Option<&toml::Table>, key: &str) -> u64 {
     (recipe.and_then(|r| r.get(key)?.as_integer())).map_or(0, |v| v.max(0) as u64)
 }
 
+/// The pick's steps tolerance of a stored recipe (read by key, as [`stored_step`]); 0 when
+/// absent, its default.
+pub fn stored_gentlest_within(recipe: Option<&toml::Table>) -> f64 {
+    let value = recipe.and_then(|r| r.get("pick_gentlest_within"));
+    value
+        .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+        .unwrap_or(0.0)
+}
+
 /// Why `demo_noise` is out of range, if it is.
 pub fn demo_noise_error(noise: f32) -> Option<String> {
     (!(0.0..=MAX_DEMO_NOISE).contains(&noise))

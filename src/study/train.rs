@@ -30,8 +30,8 @@ use serde::{Deserialize, Serialize};
 use super::eval::{EvalReport, evaluate, validate};
 use super::pick::{Front, Validation};
 use super::recipe::{
-    Recipe, demo_episodes_error, demo_noise_error, gentlest_within_error, stored_step,
-    validation_episodes_error,
+    Recipe, demo_episodes_error, demo_noise_error, gentlest_within_error, stored_gentlest_within,
+    stored_step, validation_episodes_error,
 };
 use super::run_files::{RunFiles, SetState};
 use crate::config::ObservationConfig;
@@ -463,7 +463,11 @@ fn check_same_run(meta: &CheckpointMeta, opts: &TrainOptions, out: &Path) -> Res
             out.display()
         )));
     }
-    let stored = stored_gentlest_within(meta.recipe.as_deref());
+    let table = meta
+        .recipe
+        .as_deref()
+        .and_then(|s| toml::from_str::<toml::Table>(s).ok());
+    let stored = stored_gentlest_within(table.as_ref());
     if stored != opts.pick_gentlest_within {
         // The front of one rule may have dropped the agent the other would pick.
         return Err(Error::Invalid(format!(
@@ -474,15 +478,6 @@ fn check_same_run(meta: &CheckpointMeta, opts: &TrainOptions, out: &Path) -> Res
         )));
     }
     Ok(())
-}
-
-/// The pick's steps tolerance of a stored recipe (read by key); 0 when absent or unreadable.
-fn stored_gentlest_within(stored: Option<&str>) -> f64 {
-    let table = stored.and_then(|s| toml::from_str::<toml::Table>(s).ok());
-    let value = table.as_ref().and_then(|t| t.get("pick_gentlest_within"));
-    value
-        .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
-        .unwrap_or(0.0)
 }
 
 /// The first learning-schedule step that differs between a stored recipe and the run's
