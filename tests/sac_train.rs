@@ -211,7 +211,7 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
     opts.eval_episodes = 1;
     opts.demo_episodes = 2;
     opts.demo_noise = 0.1;
-    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
+    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo), None).unwrap();
     assert_eq!(calls.get(), 400, "two Pendulum episodes of 200 steps");
     assert_eq!((s.steps, s.episodes), (600, 3));
     let csv = std::fs::read_to_string(dir.join("demo.csv")).unwrap();
@@ -222,14 +222,14 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
 
     opts.steps = 800;
     opts.resume = true;
-    train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
+    train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo), None).unwrap();
     assert_eq!(calls.get(), 400, "a resumed run takes no demonstrations");
 
     opts.resume = false;
     opts.init = Some(out.clone());
     opts.out = Some(dir.join("tuned.mpk"));
     opts.steps = 500;
-    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo)).unwrap();
+    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo), None).unwrap();
     assert_eq!(
         calls.get(),
         800,
@@ -692,4 +692,100 @@ fn the_price_of_force_is_left_out_before_force_price_from() {
         let stored = buffer.transition(i as usize).unwrap().reward;
         assert_eq!(stored, expected, "step {step}");
     }
+}
+
+/// Pendulum whose rewards count twice: the same starts and dynamics, another cell's figures.
+struct DoubledReward(Pendulum);
+
+impl Environment for DoubledReward {
+    fn observation_size(&self) -> usize {
+        self.0.observation_size()
+    }
+    fn action_size(&self) -> usize {
+        self.0.action_size()
+    }
+    fn reset(&mut self, rng: &mut StdRng) -> pegrl::Result<Vec<f32>> {
+        self.0.reset(rng)
+    }
+    fn eval_starts(&self) -> usize {
+        self.0.eval_starts()
+    }
+    fn reset_eval(&mut self, i: usize) -> pegrl::Result<Vec<f32>> {
+        self.0.reset_eval(i)
+    }
+    fn step(&mut self, a: &[f32]) -> pegrl::Step {
+        let mut s = self.0.step(a);
+        s.reward *= 2.0;
+        s
+    }
+}
+
+/// The mean returns of a log's rows of `kind`, by step.
+fn eval_returns(csv: &str, kind: &str) -> Vec<(u64, f64)> {
+    (csv.lines())
+        .filter(|l| l.starts_with(&format!("{kind},")))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[1].parse().unwrap(), f[13].parse().unwrap())
+        })
+        .collect()
+}
+
+/// An evaluation cell is judged beside every evaluation of the training environment, on its own
+/// figures, and leaves the training untouched.
+#[test]
+fn the_evaluation_cell_is_judged_beside_the_training_one_and_changes_no_learning() {
+    let dir = tmp_dir("cell");
+    let mut opts = TrainOptions::new(700, 4);
+    opts.progress = false;
+    opts.eval_every = 200;
+    opts.eval_episodes = 2;
+    opts.out = Some(dir.join("plain.mpk"));
+    let mut env = Pendulum::new(3);
+    train_with_demonstrator(&mut env, &tiny(), &opts, None, None).unwrap();
+    opts.out = Some(dir.join("cell.mpk"));
+    let mut cell = DoubledReward(Pendulum::new(3));
+    train_with_demonstrator(&mut env, &tiny(), &opts, None, Some(&mut cell)).unwrap();
+
+    let read = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap();
+    let (plain, judged) = (read("plain.csv"), read("cell.csv"));
+    let episodes = |csv: &str| -> Vec<String> {
+        let rows = csv.lines().filter(|l| l.starts_with("episode,"));
+        // Everything but the speed column.
+        rows.map(|l| l.split(',').take(10).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(episodes(&plain), episodes(&judged), "the same learning");
+    assert_eq!(eval_returns(&plain, "eval"), eval_returns(&judged, "eval"));
+    assert!(eval_returns(&plain, "eval_cell").is_empty());
+    let (evals, cells) = (
+        eval_returns(&judged, "eval"),
+        eval_returns(&judged, "eval_cell"),
+    );
+    assert_eq!(cells.len(), 4, "three periodic and the final one: {judged}");
+    for ((step, ret), (cell_step, cell_ret)) in evals.iter().zip(&cells) {
+        assert_eq!(step, cell_step);
+        assert!(
+            (cell_ret - 2.0 * ret).abs() < 1e-3 * ret.abs().max(1.0),
+            "{cell_ret} {ret}"
+        );
+    }
+    let load = |name: &str| {
+        let path = dir.join(name);
+        let (agent, _) =
+            SacAgent::<Backend>::load(&path, &Default::default(), &LoadOptions::default()).unwrap();
+        fingerprint(agent.actor())
+    };
+    assert_eq!(load("plain.mpk"), load("cell.mpk"));
+
+    // A cell with fewer starts than an evaluation takes is refused before training.
+    opts.out = Some(dir.join("refused.mpk"));
+    let mut small = DoubledReward(Pendulum::new(1));
+    let err =
+        train_with_demonstrator(&mut env, &tiny(), &opts, None, Some(&mut small)).unwrap_err();
+    assert!(
+        err.to_string().contains("evaluation cell's fixed starts"),
+        "{err}"
+    );
+    assert!(!dir.join("refused.mpk").exists());
 }

@@ -6,12 +6,12 @@ use std::path::Path;
 
 use crate::cli_support::{pegrl, stderr, tiny_sac, tmp_dir};
 
-fn tiny_recipe(dir: &Path, name: &str, robot: &str, init: Option<&str>, sac: &Path) {
+fn tiny_recipe(dir: &Path, name: &str, robot: &str, init: Option<&str>, task: &str, sac: &Path) {
     let init = init.map_or(String::new(), |i| format!("init = \"{i}\"\n"));
     let text = format!(
         "robot = \"{robot}\"\n{init}steps = 400\nseed = 0\neval_every = 200\neval_episodes = 2\n\
          checkpoint_every = 200\ndemonstrator = \"spiral\"\ndemo_episodes = 1\ndemo_noise = 0.1\n\
-         critic_only_until = 0\ntask = \"configs/task.toml\"\nsac = \"{}\"\n",
+         critic_only_until = 0\ntask = \"{task}\"\nsac = \"{}\"\n",
         sac.display()
     );
     std::fs::write(dir.join(format!("{name}.toml")), text).unwrap();
@@ -21,8 +21,17 @@ fn tiny_recipe(dir: &Path, name: &str, robot: &str, init: Option<&str>, sac: &Pa
 fn seeds_train_as_processes_and_collect_reports_every_run() {
     let dir = tmp_dir("seeds");
     let sac = tiny_sac(&dir);
-    tiny_recipe(&dir, "arm", "ur5e", None, &sac);
-    tiny_recipe(&dir, "tuned", "panda", Some("checkpoints/arm.mpk"), &sac);
+    tiny_recipe(&dir, "arm", "ur5e", None, "configs/task.toml", &sac);
+    // Trained in a randomized cell, judged also in the evaluation cell ("eval_cell" rows).
+    let randomized = "configs/task-randomized-panda-disk.toml";
+    tiny_recipe(
+        &dir,
+        "tuned",
+        "panda",
+        Some("checkpoints/arm.mpk"),
+        randomized,
+        &sac,
+    );
     let runs = dir.join("runs");
     let out = dir.join("results");
     let recipes = format!(
@@ -98,6 +107,19 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
     };
     assert!(!steps_of("eval").is_empty(), "{text}");
     assert_eq!(steps_of("eval"), steps_of("eval_escape"), "{text}");
+    assert!(
+        steps_of("eval_cell").is_empty(),
+        "it trains in the evaluation cell: {text}"
+    );
+    let tuned = std::fs::read_to_string(runs.join("seed3/tuned.csv")).unwrap();
+    let tuned_steps = |kind: &str| -> Vec<&str> {
+        let prefix = format!("{kind},");
+        (tuned.lines().filter(|l| l.starts_with(&prefix)))
+            .map(|l| l.split(',').nth(1).unwrap())
+            .collect()
+    };
+    assert!(!tuned_steps("eval").is_empty(), "{tuned}");
+    assert_eq!(tuned_steps("eval"), tuned_steps("eval_cell"), "{tuned}");
 
     // A rerun resumes every finished run to no steps: the logs keep their length.
     let before = std::fs::read_to_string(&log).unwrap().lines().count();
@@ -147,7 +169,7 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
 fn a_stopped_study_writes_no_report_and_says_how_to_continue() {
     let dir = tmp_dir("seeds-stop");
     let sac = tiny_sac(&dir);
-    tiny_recipe(&dir, "arm", "ur5e", None, &sac);
+    tiny_recipe(&dir, "arm", "ur5e", None, "configs/task.toml", &sac);
     let recipe = dir.join("arm.toml");
     let text = std::fs::read_to_string(&recipe).unwrap();
     std::fs::write(&recipe, text.replace("steps = 400", "steps = 1000000")).unwrap();

@@ -52,7 +52,7 @@ pub fn training_throughput(
         opts.demo_episodes = DEMOS;
         let mut script = ScriptedPolicy::new(task, ScriptParams::moment());
         let start = Instant::now();
-        train_with_demonstrator(env, cfg, &opts, Some(&mut script))?;
+        train_with_demonstrator(env, cfg, &opts, Some(&mut script), None)?;
         Ok(start.elapsed().as_secs_f64())
     };
     let short = timed_run(warm)?;

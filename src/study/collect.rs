@@ -73,6 +73,9 @@ pub struct RunResult {
     /// Lowest periodic evaluation with the stall escape after `first_95`, % (logs that have
     /// "eval_escape" rows).
     pub min_after_95_escape: Option<f64>,
+    /// Lowest periodic evaluation in the evaluation cell after `first_95`, % (logs that have
+    /// "eval_cell" rows: runs that train in another cell).
+    pub min_after_95_cell: Option<f64>,
     /// The run started from another agent (its recipe has an `init`).
     pub fine_tuned: bool,
     #[serde(skip)]
@@ -149,6 +152,7 @@ pub fn evaluate_run(
         |points: &[(f64, f64)]| first_95.and_then(|from| TrainingCurve::lowest_after(points, from));
     let min_after_95 = lowest(&curve.eval_success);
     let min_after_95_escape = lowest(&curve.escape_success);
+    let min_after_95_cell = lowest(&curve.cell_success);
     let min_after_95_learning =
         first_95_learning.and_then(|from| TrainingCurve::lowest_after(&curve.eval_success, from));
     Ok(RunResult {
@@ -164,6 +168,7 @@ pub fn evaluate_run(
         min_after_95,
         min_after_95_learning,
         min_after_95_escape,
+        min_after_95_cell,
         fine_tuned,
         curve,
         out: out.to_path_buf(),
@@ -225,6 +230,8 @@ pub struct RecipeSpread {
     pub min_after_95_learning: Option<f64>,
     /// The same with the stall escape, over the seeds whose logs have it.
     pub min_after_95_escape: Option<f64>,
+    /// The same in the evaluation cell, over the seeds whose logs have it.
+    pub min_after_95_cell: Option<f64>,
     /// For a fine-tuning recipe: per seed, its first 95 % over that of the run from scratch on
     /// the same arm and seed (the seeds where both reached it), in seed order, and their spread.
     pub first_95_vs_scratch_per_seed: Vec<f64>,
@@ -288,6 +295,9 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 min_after_95_escape: (mine.iter())
                     .filter_map(|r| r.min_after_95_escape)
                     .reduce(f64::min),
+                min_after_95_cell: (mine.iter())
+                    .filter_map(|r| r.min_after_95_cell)
+                    .reduce(f64::min),
                 first_95_vs_scratch: Spread::of(&from_start),
                 first_95_vs_scratch_per_seed: from_start,
                 first_95_learning_vs_scratch: Spread::of(&learning),
@@ -323,7 +333,8 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             lowest_cells(
                 r.min_after_95,
                 r.min_after_95_escape,
-                r.min_after_95_learning
+                r.min_after_95_learning,
+                r.min_after_95_cell,
             ),
         );
     }
@@ -363,7 +374,8 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             lowest_cells(
                 r.min_after_95,
                 r.min_after_95_escape,
-                r.min_after_95_learning
+                r.min_after_95_learning,
+                r.min_after_95_cell,
             ),
             ratio,
         );
@@ -392,13 +404,22 @@ fn lowest_cell(mean: Option<f64>, escape: Option<f64>) -> String {
 }
 
 /// [`lowest_cell`], and the lowest after the first 95 % once the actor learns beside it when
-/// that differs (a fine-tune's drop when its actor starts): `10 % (escape 10 %); learning 96 %`.
-fn lowest_cells(mean: Option<f64>, escape: Option<f64>, learning: Option<f64>) -> String {
-    let cell = lowest_cell(mean, escape);
-    match learning {
-        Some(l) if Some(l) != mean => format!("{cell}; learning {l:.0} %"),
-        _ => cell,
+/// that differs (a fine-tune's drop when its actor starts), and the lowest in the evaluation
+/// cell when the run trains in another: `10 % (escape 10 %); learning 96 %; eval cell 98 %`.
+fn lowest_cells(
+    mean: Option<f64>,
+    escape: Option<f64>,
+    learning: Option<f64>,
+    in_eval_cell: Option<f64>,
+) -> String {
+    let mut cell = lowest_cell(mean, escape);
+    if let Some(l) = learning.filter(|&l| Some(l) != mean) {
+        cell += &format!("; learning {l:.0} %");
     }
+    if let Some(c) = in_eval_cell {
+        cell += &format!("; eval cell {c:.0} %");
+    }
+    cell
 }
 
 /// The median ratio and the per-seed ones, `0.53 (0.25, 0.80)`.
@@ -518,6 +539,7 @@ mod tests {
             min_after_95: None,
             min_after_95_learning: None,
             min_after_95_escape: None,
+            min_after_95_cell: None,
             fine_tuned,
             curve: TrainingCurve::default(),
             out: PathBuf::from(format!("seed{seed}/{name}.mpk")),
@@ -640,7 +662,11 @@ mod tests {
         assert_eq!(spreads[1].min_after_95_learning, Some(98.0));
         let md = markdown(&runs, &spreads, 100);
         assert_eq!(md.matches("| 10 %; learning 98 % |").count(), 2, "{md}");
-        assert_eq!(lowest_cells(Some(70.0), None, Some(70.0)), "70 %");
+        assert_eq!(lowest_cells(Some(70.0), None, Some(70.0), None), "70 %");
+        assert_eq!(
+            lowest_cells(Some(10.0), Some(12.0), Some(98.0), Some(80.0)),
+            "10 % (escape 12 %); learning 98 %; eval cell 80 %"
+        );
     }
 
     #[test]

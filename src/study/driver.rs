@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
 
 use crate::config::TaskConfig;
+use crate::env::Environment;
 use crate::error::{Error, Result};
 use crate::sac::SacConfig;
 use crate::sim::PegInHoleEnv;
@@ -84,7 +85,20 @@ pub fn train_recipe(recipe: &Recipe, run: &RunSettings) -> Result<TrainSummary> 
         toml::to_string(&task).map_err(|e| Error::Invalid(format!("task config: {e}")))?;
     opts.recipe = Some(recipe.to_toml_string());
     let mut script = ScriptedPolicy::new(&task, recipe.demonstrator.params());
-    train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script))
+    let mut cell = evaluation_cell(&recipe.robot, &opts.task_config)?;
+    let cell = cell.as_mut().map(|c| c as &mut dyn Environment);
+    train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script), cell)
+}
+
+/// The cell `pegrl eval` judges agents in (`configs/task.toml`), unless the run trains in it:
+/// its periodic evaluations are then the ones of the training environment.
+fn evaluation_cell(robot: &str, training_task: &str) -> Result<Option<PegInHoleEnv>> {
+    let task = TaskConfig::load(&TaskConfig::default_path())?;
+    let text = toml::to_string(&task).map_err(|e| Error::Invalid(format!("task config: {e}")))?;
+    if text == training_task {
+        return Ok(None);
+    }
+    PegInHoleEnv::by_name(robot, task).map(Some)
 }
 
 /// What `pegrl study --train` changes in the shipped recipes.

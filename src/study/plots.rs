@@ -181,6 +181,9 @@ pub struct TrainingCurve {
     /// (env step, success %) per periodic evaluation with the stall escape ("eval_escape"
     /// rows; empty in logs written before they were added).
     pub escape_success: Vec<(f64, f64)>,
+    /// (env step, success %) per periodic evaluation in the evaluation cell ("eval_cell" rows;
+    /// empty for a run that trains in it, and in logs written before they were added).
+    pub cell_success: Vec<(f64, f64)>,
     /// Training speed (env steps/s, averaged over the run segment) at the last evaluation.
     pub steps_per_s: Option<f64>,
 }
@@ -226,6 +229,11 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
             (Some("eval_escape"), Some(s)) => {
                 if let Some(e) = num(eval) {
                     curve.escape_success.push((s, e));
+                }
+            }
+            (Some("eval_cell"), Some(s)) => {
+                if let Some(e) = num(eval) {
+                    curve.cell_success.push((s, e));
                 }
             }
             _ => {}
@@ -453,13 +461,14 @@ mod tests {
         let csv = dir.join("log.csv");
         std::fs::write(
             &csv,
-            "kind,step,episode,episode_return,eval_success_pct\nepisode,100,1,-3.5,\neval,200,,,40\neval_escape,200,,,90\nepisode,300,2,97.0,\n",
+            "kind,step,episode,episode_return,eval_success_pct\nepisode,100,1,-3.5,\neval,200,,,40\neval_cell,200,,,70\neval_escape,200,,,90\nepisode,300,2,97.0,\n",
         )
         .unwrap();
         let c = read_training_csv(&csv, "x").unwrap();
         assert_eq!(c.returns, vec![(100.0, -3.5), (300.0, 97.0)]);
         assert_eq!(c.eval_success, vec![(200.0, 40.0)]);
         assert_eq!(c.escape_success, vec![(200.0, 90.0)]);
+        assert_eq!(c.cell_success, vec![(200.0, 70.0)]);
         assert_eq!(c.first_reaching(30.0), Some(200.0));
         assert_eq!(c.first_reaching(50.0), None);
         assert_eq!(c.last_step(), 300.0);

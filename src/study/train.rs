@@ -322,7 +322,7 @@ pub fn train(
     config: &SacConfig,
     opts: &TrainOptions,
 ) -> Result<TrainSummary> {
-    train_with_demonstrator(env, config, opts, None)
+    train_with_demonstrator(env, config, opts, None, None)
 }
 
 /// [`train`], seeding the replay buffer of a run from scratch with `opts.demo_episodes`
@@ -332,13 +332,22 @@ pub fn train(
 /// inserted once in 150k steps (docs/experiments.md). Fine-tuned runs take them too (on the new robot, so
 /// scratch and fine-tuned runs see the same demonstrations and differ only in the initial
 /// agent); resumed runs take none, their demonstrations are reloaded from `<out>.demos`.
-pub fn train_with_demonstrator(
+///
+/// With `eval_cell`, every periodic and the final evaluation also run the deterministic
+/// policy on that environment's fixed starts ("eval_cell" rows): the cell the agent is judged
+/// in, when it is not the one it trains in. It draws no random numbers, so the run learns the
+/// same either way.
+pub fn train_with_demonstrator<'a>(
     env: &mut dyn Environment,
     config: &SacConfig,
-    opts: &TrainOptions,
+    opts: &'a TrainOptions,
     demonstrator: Option<&mut dyn Policy>,
+    eval_cell: Option<&'a mut (dyn Environment + 'a)>,
 ) -> Result<TrainSummary> {
     check_options(env, config, opts)?;
+    if let Some(cell) = &eval_cell {
+        check_eval_cell(env, &**cell, opts)?;
+    }
     let files = match &opts.out {
         Some(out) => Some(RunFiles::new(out, opts.log.clone())?),
         None => None,
@@ -349,6 +358,7 @@ pub fn train_with_demonstrator(
         None => None,
     };
     let mut run = Run::open(env, config, opts, files)?;
+    run.eval_cell = eval_cell;
     run.demonstrate(env, demonstrator)?;
     run.learn(env)?;
     run.finish(env)
@@ -405,6 +415,32 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
     }
     if let Some(e) = demo_noise_error(opts.demo_noise) {
         return Err(Error::Invalid(format!("--demo-noise {e}")));
+    }
+    Ok(())
+}
+
+/// The evaluation cell must take the training environment's observations and actions, and
+/// have the evaluation's starts.
+fn check_eval_cell(
+    env: &dyn Environment,
+    cell: &dyn Environment,
+    opts: &TrainOptions,
+) -> Result<()> {
+    let (train, judged) = (
+        (env.observation_size(), env.action_size()),
+        (cell.observation_size(), cell.action_size()),
+    );
+    if train != judged {
+        return Err(Error::Invalid(format!(
+            "the evaluation cell's (observations, actions) {judged:?} differ from the training environment's {train:?}"
+        )));
+    }
+    if opts.eval_episodes > cell.eval_starts() {
+        return Err(Error::Invalid(format!(
+            "eval_episodes {} must be in 1..={} (the evaluation cell's fixed starts)",
+            opts.eval_episodes,
+            cell.eval_starts()
+        )));
     }
     Ok(())
 }
@@ -567,6 +603,8 @@ struct Run<'a> {
     set_state: SetState,
     /// Env step of the newest complete checkpoint set on disk.
     last_saved: Option<u64>,
+    /// The cell the agent is judged in, when it is not the training one ("eval_cell" rows).
+    eval_cell: Option<&'a mut (dyn Environment + 'a)>,
 }
 
 /// The agent a run starts from, its step count, and (resume) its checkpoint's metadata.
@@ -743,6 +781,7 @@ impl<'a> Run<'a> {
             run_steps: opts.steps.saturating_sub(start_step),
             bar: progress_bar(opts, start_step),
             last_saved: meta.as_ref().map(|m| m.env_steps),
+            eval_cell: None,
             random_action: vec![0.0f32; sizes.1],
             opts,
             files,
@@ -1023,6 +1062,9 @@ impl<'a> Run<'a> {
             return Ok(());
         };
         self.evaluations.push((step, report));
+        if self.logged_cell_eval(step, sps)?.is_none() {
+            return Ok(());
+        }
         // With an averaged actor, the policy it smooths on the same starts ("eval_online" rows).
         if self.agent.average_actor().is_some() {
             let online = self.logged_eval("eval_online", step, sps, |agent| {
@@ -1045,6 +1087,24 @@ impl<'a> Run<'a> {
             }
         }
         self.validate_and_keep_best(&mut env, step, sps)
+    }
+
+    /// The deterministic policy in the evaluation cell, logged as an "eval_cell" row; `Some(())`
+    /// also for a run without a cell, `None` when a stop signal came during it.
+    fn logged_cell_eval(&mut self, step: u64, sps: f64) -> Result<Option<()>> {
+        let Some(cell) = self.eval_cell.take() else {
+            return Ok(Some(()));
+        };
+        let (episodes, stop) = (self.opts.eval_episodes, self.opts.stop.clone());
+        let report = self.logged_eval("eval_cell", step, sps, |agent| {
+            let mut env = StopBetweenEpisodes {
+                env: &mut *cell,
+                stop: stop.as_deref(),
+            };
+            evaluate(&mut env, &mut Deterministic(agent), episodes)
+        });
+        self.eval_cell = Some(cell);
+        Ok(report?.map(|_| ()))
     }
 
     /// Run one evaluation of the agent and log its report as a `kind` row; `None` when a stop
@@ -1192,6 +1252,7 @@ impl<'a> Run<'a> {
                 &final_eval,
                 sps,
             )?;
+            self.logged_cell_eval(end_step, sps)?;
             if let Some(observation) = self.opts.eval_escape.clone() {
                 let mut policy = StallEscape::new(&mut self.agent, observation);
                 let escaped = evaluate(env, &mut policy, self.opts.eval_episodes)?;
@@ -1236,7 +1297,7 @@ fn log_ends_at(log: &Path, step: u64) -> bool {
         return false;
     };
     let last = text.lines().rev().find(|l| !l.is_empty()).unwrap_or("");
-    ["eval", "eval_online", "eval_escape", "valid"]
+    ["eval", "eval_cell", "eval_online", "eval_escape", "valid"]
         .iter()
         .any(|kind| last.starts_with(&format!("{kind},{step},")))
 }
