@@ -341,7 +341,12 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
     s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
           the latest first 95 %). For a fine-tuning recipe, its first 95 % over the run from \
           scratch on the same arm and seed: median (per seed); \"learning\" counts a fine-tuning's \
-          first 95 % after its critic-only phase, when its own actor has learned the skill.\n\n\
+          first 95 % after its critic-only phase, when its own actor has learned the skill.";
+    if runs.iter().any(|r| r.min_after_95_cell.is_some()) {
+        s += " \"eval cell\": the lowest on the same starts in the evaluation cell \
+              (`configs/task.toml`), for runs that train in another cell.";
+    }
+    s += "\n\n\
           | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % | first 95 % vs scratch |\n\
           |---|---|---|---|---|---|---|---|---|---|\n";
     let sp = |v: &Option<Spread>, digits: usize, lowest_is_worst: bool| {
@@ -657,11 +662,20 @@ mod tests {
             (tune.min_after_95, tune.min_after_95_learning),
             (Some(10.0), Some(98.0))
         );
-        let runs = [run("panda", 0, false, Some(40_000.0)), tune];
-        let spreads = spreads(&runs);
+        let mut runs = [run("panda", 0, false, Some(40_000.0)), tune];
+        let spreads = super::spreads(&runs);
         assert_eq!(spreads[1].min_after_95_learning, Some(98.0));
         let md = markdown(&runs, &spreads, 100);
         assert_eq!(md.matches("| 10 %; learning 98 % |").count(), 2, "{md}");
+        assert!(!md.contains("eval cell"), "{md}");
+        // A log with evaluation-cell rows adds their lowest, and says what it is.
+        runs[1].min_after_95_cell = Some(80.0);
+        let spreads = super::spreads(&runs);
+        assert_eq!(spreads[1].min_after_95_cell, Some(80.0));
+        let md = markdown(&runs, &spreads, 100);
+        let cell = "| 10 %; learning 98 %; eval cell 80 % |";
+        assert_eq!(md.matches(cell).count(), 2, "{md}");
+        assert!(md.contains("\"eval cell\": the lowest"), "{md}");
         assert_eq!(lowest_cells(Some(70.0), None, Some(70.0), None), "70 %");
         assert_eq!(
             lowest_cells(Some(10.0), Some(12.0), Some(98.0), Some(80.0)),

@@ -12,7 +12,9 @@ use crate::sac::SacConfig;
 use crate::sim::PegInHoleEnv;
 use crate::sim::scripted::ScriptedPolicy;
 use crate::study::recipe::Recipe;
-use crate::study::train::{TrainOptions, TrainSummary, best_path, train_with_demonstrator};
+use crate::study::train::{
+    TrainOptions, TrainSummary, best_path, in_eval_cell, train_with_demonstrator,
+};
 
 /// Where a run's files go and how it starts; everything else is the recipe's.
 #[derive(Debug, Clone, Default)]
@@ -98,7 +100,9 @@ fn evaluation_cell(robot: &str, training_task: &str) -> Result<Option<PegInHoleE
     if text == training_task {
         return Ok(None);
     }
-    PegInHoleEnv::by_name(robot, task).map(Some)
+    PegInHoleEnv::by_name(robot, task)
+        .map(Some)
+        .map_err(in_eval_cell)
 }
 
 /// What `pegrl study --train` changes in the shipped recipes.

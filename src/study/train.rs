@@ -419,6 +419,11 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
     Ok(())
 }
 
+/// An error of the evaluation cell, said to be one.
+pub fn in_eval_cell(e: Error) -> Error {
+    Error::Invalid(format!("evaluation cell: {e}"))
+}
+
 /// The evaluation cell must take the training environment's observations and actions, and
 /// have the evaluation's starts.
 fn check_eval_cell(
@@ -1101,10 +1106,28 @@ impl<'a> Run<'a> {
                 env: &mut *cell,
                 stop: stop.as_deref(),
             };
-            evaluate(&mut env, &mut Deterministic(agent), episodes)
+            evaluate(&mut env, &mut Deterministic(agent), episodes).map_err(in_eval_cell)
         });
         self.eval_cell = Some(cell);
         Ok(report?.map(|_| ()))
+    }
+
+    /// The final evaluation in the evaluation cell, if the run has one: like the final `eval`,
+    /// it runs to its end whatever signal comes, so a finished run's log is complete.
+    fn log_final_cell_eval(&mut self, step: u64, sps: f64) -> Result<()> {
+        let Some(cell) = self.eval_cell.as_deref_mut() else {
+            return Ok(());
+        };
+        let mut policy = Deterministic(&mut self.agent);
+        let report = evaluate(cell, &mut policy, self.opts.eval_episodes).map_err(in_eval_cell)?;
+        log_eval(
+            self.log.as_mut(),
+            "eval_cell",
+            step,
+            self.episodes,
+            &report,
+            sps,
+        )
     }
 
     /// Run one evaluation of the agent and log its report as a `kind` row; `None` when a stop
@@ -1252,7 +1275,7 @@ impl<'a> Run<'a> {
                 &final_eval,
                 sps,
             )?;
-            self.logged_cell_eval(end_step, sps)?;
+            self.log_final_cell_eval(end_step, sps)?;
             if let Some(observation) = self.opts.eval_escape.clone() {
                 let mut policy = StallEscape::new(&mut self.agent, observation);
                 let escaped = evaluate(env, &mut policy, self.opts.eval_episodes)?;
