@@ -17,6 +17,14 @@ fn tiny_recipe(dir: &Path, name: &str, robot: &str, init: Option<&str>, task: &s
     std::fs::write(dir.join(format!("{name}.toml")), text).unwrap();
 }
 
+/// The env steps of a training log's rows of `kind`.
+fn steps_of_rows<'a>(log: &'a str, kind: &str) -> Vec<&'a str> {
+    let prefix = format!("{kind},");
+    (log.lines().filter(|l| l.starts_with(&prefix)))
+        .map(|l| l.split(',').nth(1).unwrap())
+        .collect()
+}
+
 #[test]
 fn seeds_train_as_processes_and_collect_reports_every_run() {
     let dir = tmp_dir("seeds");
@@ -99,12 +107,7 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
     // Every periodic evaluation is also logged with the stall escape, at the same step.
     let log = runs.join("seed3/arm.csv");
     let text = std::fs::read_to_string(&log).unwrap();
-    let steps_of = |kind: &str| -> Vec<String> {
-        let prefix = format!("{kind},");
-        (text.lines().filter(|l| l.starts_with(&prefix)))
-            .map(|l| l.split(',').nth(1).unwrap().to_string())
-            .collect()
-    };
+    let steps_of = |kind: &str| steps_of_rows(&text, kind);
     assert!(!steps_of("eval").is_empty(), "{text}");
     assert_eq!(steps_of("eval"), steps_of("eval_escape"), "{text}");
     assert!(
@@ -112,12 +115,7 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
         "it trains in the evaluation cell: {text}"
     );
     let tuned = std::fs::read_to_string(runs.join("seed3/tuned.csv")).unwrap();
-    let tuned_steps = |kind: &str| -> Vec<&str> {
-        let prefix = format!("{kind},");
-        (tuned.lines().filter(|l| l.starts_with(&prefix)))
-            .map(|l| l.split(',').nth(1).unwrap())
-            .collect()
-    };
+    let tuned_steps = |kind: &str| steps_of_rows(&tuned, kind);
     assert!(!tuned_steps("eval").is_empty(), "{tuned}");
     assert_eq!(tuned_steps("eval"), tuned_steps("eval_cell"), "{tuned}");
 

@@ -83,8 +83,7 @@ pub fn train_recipe(recipe: &Recipe, run: &RunSettings) -> Result<TrainSummary> 
     opts.keep_best = true;
     opts.eval_escape = Some(task.observation.clone());
     opts.env_name = recipe.robot.clone();
-    opts.task_config =
-        toml::to_string(&task).map_err(|e| Error::Invalid(format!("task config: {e}")))?;
+    opts.task_config = task_text(&task)?;
     opts.recipe = Some(recipe.to_toml_string());
     let mut script = ScriptedPolicy::new(&task, recipe.demonstrator.params());
     let mut cell = evaluation_cell(&recipe.robot, &opts.task_config)?;
@@ -96,13 +95,17 @@ pub fn train_recipe(recipe: &Recipe, run: &RunSettings) -> Result<TrainSummary> 
 /// its periodic evaluations are then the ones of the training environment.
 fn evaluation_cell(robot: &str, training_task: &str) -> Result<Option<PegInHoleEnv>> {
     let task = TaskConfig::load(&TaskConfig::default_path())?;
-    let text = toml::to_string(&task).map_err(|e| Error::Invalid(format!("task config: {e}")))?;
-    if text == training_task {
+    if task_text(&task)? == training_task {
         return Ok(None);
     }
     PegInHoleEnv::by_name(robot, task)
         .map(Some)
         .map_err(in_eval_cell)
+}
+
+/// A task as the checkpoints store it.
+fn task_text(task: &TaskConfig) -> Result<String> {
+    toml::to_string(task).map_err(|e| Error::Invalid(format!("task config: {e}")))
 }
 
 /// What `pegrl study --train` changes in the shipped recipes.
