@@ -128,6 +128,10 @@ pub struct TrainArgs {
     /// (for fine-tuning: not while the actor relearns). 0: priced from the first step.
     #[arg(long)]
     pub force_price_from: Option<u64>,
+    /// Raise the actor's learning rate linearly from 0 over this many env steps after
+    /// --critic-only-until (0: full from its first update).
+    #[arg(long)]
+    pub actor_warmup: Option<u64>,
     /// Keep, of the validated agents within this many mean steps of the fastest, the one with
     /// the lowest mean peak force (0: the fastest).
     #[arg(long)]
@@ -455,6 +459,7 @@ fn recipe_of(args: &TrainArgs) -> Result<Recipe> {
     r.demo_noise = args.demo_noise.unwrap_or(r.demo_noise);
     r.critic_only_until = args.critic_only_until.unwrap_or(r.critic_only_until);
     r.force_price_from = args.force_price_from.unwrap_or(r.force_price_from);
+    r.actor_warmup = args.actor_warmup.unwrap_or(r.actor_warmup);
     r.pick_gentlest_within = args.pick_gentlest_within.unwrap_or(r.pick_gentlest_within);
     r.task = args.task.as_ref().map_or(r.task, here);
     r.sac = args.config.as_ref().map_or(r.sac, here);

@@ -126,18 +126,7 @@ fn log_checkpoint_resume_and_init() {
     ft.critic_only_until = 400;
     let s = train(&mut env, &tiny(), &ft).unwrap();
     assert_eq!(s.steps, 400);
-    let load = |path: &std::path::Path| {
-        let opts = LoadOptions {
-            expect_observation_size: Some(3),
-            expect_action_size: Some(1),
-            keep_optimizer: false,
-            seed: 0,
-        };
-        SacAgent::<Backend>::load(path, &Default::default(), &opts)
-            .unwrap()
-            .0
-    };
-    let (mut before, mut after) = (load(&out), load(&out3));
+    let (mut before, mut after) = (load_pendulum_agent(&out), load_pendulum_agent(&out3));
     let obs = [0.3f32, -0.8, 0.5];
     assert_eq!(before.act(&obs, true), after.act(&obs, true));
     assert_eq!(before.log_alpha(), after.log_alpha());
@@ -178,6 +167,59 @@ fn log_checkpoint_resume_and_init() {
     ft.out = Some(dir.join("wide.mpk"));
     let err = train(&mut Wide(Pendulum::new(3)), &tiny(), &ft).unwrap_err();
     assert!(matches!(err, pegrl::Error::Checkpoint { .. }), "{err}");
+}
+
+/// A Pendulum agent saved at `path`.
+fn load_pendulum_agent(path: &std::path::Path) -> SacAgent<Backend> {
+    let opts = LoadOptions {
+        expect_observation_size: Some(3),
+        expect_action_size: Some(1),
+        keep_optimizer: false,
+        seed: 0,
+    };
+    SacAgent::<Backend>::load(path, &Default::default(), &opts)
+        .unwrap()
+        .0
+}
+
+/// With an actor warm-up after the critic-only phase, the fine-tuned actor's updates take a
+/// rising share of its learning rate: it learns, but moves a small part of what it moves at
+/// the full rate over the same updates.
+#[test]
+fn an_actor_warm_up_moves_the_fine_tuned_actor_a_fraction_of_the_full_rate() {
+    let dir = tmp_dir("actor-warmup");
+    let options = |steps: u64, seed: u64, out: std::path::PathBuf| {
+        let mut opts = TrainOptions::new(steps, seed);
+        opts.progress = false;
+        opts.eval_every = 0;
+        opts.eval_episodes = 2;
+        opts.out = Some(out);
+        opts
+    };
+    let base = dir.join("base.mpk");
+    train(
+        &mut Pendulum::new(4),
+        &tiny(),
+        &options(600, 3, base.clone()),
+    )
+    .unwrap();
+    let states = [[0.3f32, -0.8, 0.5], [-1.0, 0.0, 2.0], [0.7, 0.7, -3.0]];
+    let moved = |warmup: u64| {
+        let out = dir.join(format!("warmup-{warmup}.mpk"));
+        let mut ft = options(600, 4, out.clone());
+        ft.init = Some(base.clone());
+        ft.critic_only_until = 300;
+        ft.actor_warmup = warmup;
+        train(&mut Pendulum::new(4), &tiny(), &ft).unwrap();
+        let (mut before, mut after) = (load_pendulum_agent(&base), load_pendulum_agent(&out));
+        let change = |o: &[f32; 3]| (before.act(o, true)[0] - after.act(o, true)[0]).abs();
+        states.iter().map(change).sum::<f32>()
+    };
+    // 300 actor updates of a 30k-step warm-up take 0.5 % of the learning rate on average.
+    let (full, warm) = (moved(0), moved(30_000));
+    eprintln!("mean action change: full rate {full:.5}, warm-up {warm:.5}");
+    assert!(warm > 0.0, "the warmed-up actor learned nothing");
+    assert!(warm < 0.1 * full, "full rate {full}, warm-up {warm}");
 }
 
 #[test]

@@ -111,6 +111,8 @@ pub struct SacAgent<B: AutodiffBackend> {
     policy: Option<Actor<B::InnerBackend>>,
     /// The averaged actor (`SacConfig::policy_average_tau` > 0): the deterministic policy.
     pub(crate) average: Option<Actor<B::InnerBackend>>,
+    /// Share of `actor_lr` the actor's updates take (the training loop's warm-up; 1 = full).
+    actor_lr_scale: f64,
 }
 
 impl<B: AutodiffBackend> SacAgent<B> {
@@ -174,6 +176,7 @@ impl<B: AutodiffBackend> SacAgent<B> {
             rng: StdRng::seed_from_u64(seed ^ 0x5AC0_5AC0_5AC0_5AC0),
             policy: None,
             average,
+            actor_lr_scale: 1.0,
             config,
         })
     }
@@ -193,6 +196,12 @@ impl<B: AutodiffBackend> SacAgent<B> {
     pub fn action_size(&self) -> usize {
         self.action_size
     }
+    /// Scale the actor's learning rate by `scale` (in [0, 1]) from the next update on: the
+    /// training loop's warm-up after a critic-only phase. Not stored in checkpoints.
+    pub fn set_actor_lr_scale(&mut self, scale: f64) {
+        self.actor_lr_scale = scale.clamp(0.0, 1.0);
+    }
+
     /// Current entropy coefficient α = exp(log α).
     pub fn alpha(&self) -> f32 {
         self.log_alpha.exp()
@@ -500,7 +509,10 @@ impl<B: AutodiffBackend> SacAgent<B> {
         }
         let loss_value: f32 = loss.clone().inner().into_scalar().elem::<f32>();
         let grads = GradientsParams::from_grads(loss.backward(), &*self.actor);
-        let (optim, lr) = (&mut self.actor_optim, self.config.actor_lr);
+        let (optim, lr) = (
+            &mut self.actor_optim,
+            self.config.actor_lr * self.actor_lr_scale,
+        );
         self.actor
             .replace_with(|actor| optim.step(lr, actor, grads));
         self.policy = None;

@@ -77,6 +77,12 @@ pub struct Recipe {
     /// priced from the first step; docs/experiments.md, 2026-12-18).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub force_price_from: u64,
+    /// The actor's learning rate rises linearly from 0 to `actor_lr` over this many env steps
+    /// after `critic_only_until` (absent or 0: full from its first update). Adam's first steps
+    /// move every weight by about the learning rate whatever its gradient; a fine-tuned actor
+    /// fell from 96 % to 26 % within 12 of them (docs/experiments.md, 2026-12-24).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub actor_warmup: u64,
     /// The pick keeps the agent with the lowest mean peak force among those within this many
     /// mean validation steps of the fastest (`crate::study::pick`; absent or 0: the fastest).
     #[serde(default, skip_serializing_if = "is_zero_f64")]
@@ -104,6 +110,7 @@ impl Default for Recipe {
             demo_noise: 0.1,
             critic_only_until: 0,
             force_price_from: 0,
+            actor_warmup: 0,
             pick_gentlest_within: 0.0,
             task: "configs/task.toml".into(),
             sac: "configs/sac.toml".into(),

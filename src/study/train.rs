@@ -108,6 +108,9 @@ pub struct TrainOptions {
     /// Transitions of env steps before this one are stored without the price of contact
     /// force (`Step::force_cost`); 0: every transition carries it.
     pub force_price_from: u64,
+    /// Env steps after `critic_only_until` over which the actor's learning rate rises
+    /// linearly from 0 to its full value ([`actor_lr_scale`]); 0: full from the start.
+    pub actor_warmup: u64,
     /// The pick keeps the gentlest agent within this many mean validation steps of the
     /// fastest (`Recipe::pick_gentlest_within`; 0: the fastest).
     pub pick_gentlest_within: f64,
@@ -117,6 +120,15 @@ pub struct TrainOptions {
     /// Set to a signal number (SIGINT, SIGTERM) to stop after the current step with a
     /// complete checkpoint set; the run then returns [`Error::Interrupted`].
     pub stop: Option<Arc<AtomicUsize>>,
+}
+
+/// The share of `actor_lr` an actor update at env step `step` takes: rising linearly from
+/// 0 after `actor_from` to 1 at `actor_from + warmup` (1 throughout without a warm-up).
+pub fn actor_lr_scale(step: u64, actor_from: u64, warmup: u64) -> f64 {
+    if warmup == 0 {
+        return 1.0;
+    }
+    (step.saturating_sub(actor_from) as f64 / warmup as f64).min(1.0)
 }
 
 /// The reward a training step learns from: the step's own, without its price of contact force
@@ -196,6 +208,7 @@ impl TrainOptions {
             keep_best: false,
             critic_only_until: recipe.critic_only_until,
             force_price_from: recipe.force_price_from,
+            actor_warmup: recipe.actor_warmup,
             pick_gentlest_within: recipe.pick_gentlest_within,
             accept_changes: false,
             stop: None,
@@ -529,6 +542,7 @@ fn schedule_difference(stored: Option<&str>, opts: &TrainOptions) -> Option<Stri
     [
         ("critic_only_until", opts.critic_only_until),
         ("force_price_from", opts.force_price_from),
+        ("actor_warmup", opts.actor_warmup),
     ]
     .into_iter()
     .find_map(|(key, given)| {
@@ -961,6 +975,9 @@ impl<'a> Run<'a> {
     /// `gradient_steps` updates, each checked: a NaN or infinite loss stops the run here.
     fn update(&mut self, step: u64) -> Result<()> {
         let critic_only = step <= self.opts.critic_only_until;
+        let (from, warmup) = (self.opts.critic_only_until, self.opts.actor_warmup);
+        self.agent
+            .set_actor_lr_scale(actor_lr_scale(step, from, warmup));
         for _ in 0..self.cfg.gradient_steps {
             if self.demos.is_empty() {
                 self.buffer
@@ -1532,6 +1549,17 @@ fn log_eval(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_actor_warm_up_rises_linearly_after_the_critic_only_phase() {
+        assert_eq!(actor_lr_scale(12_345, 10_000, 0), 1.0);
+        assert_eq!(actor_lr_scale(10_000, 10_000, 5_000), 0.0);
+        assert_eq!(actor_lr_scale(10_001, 10_000, 5_000), 0.0002);
+        assert_eq!(actor_lr_scale(12_500, 10_000, 5_000), 0.5);
+        assert_eq!(actor_lr_scale(15_000, 10_000, 5_000), 1.0);
+        assert_eq!(actor_lr_scale(90_000, 10_000, 5_000), 1.0);
+        assert_eq!(actor_lr_scale(3, 0, 4), 0.75);
+    }
 
     #[test]
     fn a_resumed_log_counts_on_from_its_largest_episode() {
