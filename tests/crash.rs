@@ -263,21 +263,24 @@ fn a_diverging_run_stops_and_keeps_the_last_good_checkpoint() {
     assert!(e.status.success(), "{}", stderr(&e));
 }
 
+/// The evaluation cell at a 2 Hz control step with one substep: unstable from its first step.
+/// The force limit is lifted so that the protective stop does not end episodes before the
+/// physics blows up.
+fn unstable_task_text() -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/task.toml"))
+        .unwrap()
+        .replace("control_hz = 60.0", "control_hz = 2.0")
+        .replace("substeps = 10 ", "substeps = 1 ")
+        .replace("force_limit = 50.0", "force_limit = 1e30")
+}
+
 /// MuJoCo's warnings of an unstable simulation (a 2 Hz control step) neither reach the
 /// terminal nor write `MUJOCO_LOG.TXT` into the working directory; the episodes end unstable.
-/// The force limit is lifted so that the protective stop does not end them before the physics
-/// blows up.
 #[test]
 fn mujoco_warnings_stay_out_of_the_terminal_and_the_working_directory() {
     let dir = tmp_dir("mjlog");
-    let task_text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/task.toml"))
-            .unwrap()
-            .replace("control_hz = 60.0", "control_hz = 2.0")
-            .replace("substeps = 10 ", "substeps = 1 ")
-            .replace("force_limit = 50.0", "force_limit = 1e30");
     let task = dir.join("unstable.toml");
-    std::fs::write(&task, task_text).unwrap();
+    std::fs::write(&task, unstable_task_text()).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_pegrl"))
         .current_dir(&dir)
         .args(["eval", "--policy", "straight", "--episodes", "2", "--json"])
@@ -294,6 +297,63 @@ fn mujoco_warnings_stay_out_of_the_terminal_and_the_working_directory() {
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert_eq!(err.lines().count(), 1, "{err}");
     }
+}
+
+/// A training log notes MuJoCo's warnings where they were raised: a training episode's after
+/// its row, an evaluation's after the evaluation's row, never one counted into the other.
+#[test]
+fn a_training_log_notes_the_warnings_of_episodes_and_evaluations_apart() {
+    let dir = tmp_dir("mjlog-train");
+    let task = dir.join("unstable.toml");
+    std::fs::write(&task, unstable_task_text()).unwrap();
+    let out = dir.join("run.mpk");
+    let o = pegrl()
+        .args([
+            "train",
+            "--robot",
+            "ur5e",
+            "--steps",
+            "120",
+            "--eval-every",
+            "60",
+        ])
+        .args(["--eval-episodes", "2", "--demos", "0", "--quiet"])
+        .args(["--task", &task.display().to_string()])
+        .args(["--out", &out.display().to_string()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = std::fs::read_to_string(out.with_extension("csv")).unwrap();
+    let rows: Vec<&str> = log.lines().collect();
+    let mut notes_of_eval = 0;
+    for (i, row) in rows
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.starts_with("warning,"))
+    {
+        let previous = rows[i - 1];
+        match row
+            .split(" evaluation;")
+            .next()
+            .and_then(|s| s.split("in the ").nth(1))
+        {
+            Some(kind) => {
+                assert!(
+                    previous.starts_with(&format!("{kind},")),
+                    "{previous}\n{row}"
+                );
+                notes_of_eval += usize::from(kind == "eval");
+            }
+            None => {
+                assert!(previous.starts_with("episode,"), "{previous}\n{row}");
+                // One unstable step per episode: one warning, none carried over.
+                assert!(row.contains("MuJoCo warned 1 times;"), "{row}");
+            }
+        }
+    }
+    let evaluations = rows.iter().filter(|r| r.starts_with("eval,")).count();
+    assert!(evaluations >= 2, "{log}");
+    assert_eq!(notes_of_eval, evaluations, "{log}");
 }
 
 /// The windows between the renames of a save, composed by hand from two saved sets: the

@@ -1542,6 +1542,12 @@ fn log_eval(
             "{kind},{step},{episodes},,,,,,,,{sps:.1},{:.2},{:.2},{:.4}",
             r.success_rate_pct, r.mean_steps, r.mean_return
         ))?;
+        // Its own warnings, so the next training episode's note counts only that episode's.
+        if let Some((count, first)) = crate::sim::mjlog::take_warnings() {
+            let text =
+                format!("MuJoCo warned {count} times in the {kind} evaluation; first: {first}");
+            log.note("warning", step, episodes, &text)?;
+        }
     }
     Ok(())
 }
