@@ -78,9 +78,9 @@ pub struct Recipe {
     #[serde(default, skip_serializing_if = "is_zero")]
     pub force_price_from: u64,
     /// The actor's learning rate rises linearly from 0 to `actor_lr` over this many env steps
-    /// after `critic_only_until` (absent or 0: full from its first update). Adam's first steps
-    /// move every weight by about the learning rate whatever its gradient; a fine-tuned actor
-    /// fell from 96 % to 26 % within 12 of them (docs/experiments.md, 2026-12-24).
+    /// after `critic_only_until` (absent or 0: full from its first update). An experiment
+    /// against the fine-tune's falls when its actor starts: it moved them and did not remove
+    /// them (docs/experiments.md, 2026-12-24).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub actor_warmup: u64,
     /// The pick keeps the agent with the lowest mean peak force among those within this many
