@@ -21,7 +21,7 @@ use pegrl::sim::scripted::{ScriptParams, ScriptedPolicy};
 use pegrl::study::driver::{RunSettings, StudyTraining, train_recipe};
 use pegrl::study::escape::{Acting, StallEscape};
 use pegrl::study::eval::EvalReport;
-use pegrl::study::eval::evaluate;
+use pegrl::study::eval::{evaluate, validate};
 use pegrl::study::recipe::{self, Recipe};
 use pegrl::study::trace_plot::{TracePlotInfo, plot_trace};
 use pegrl::study::{bench, media, robustness, scenarios, trace};
@@ -94,8 +94,9 @@ pub struct TrainArgs {
     /// With --init: keep the checkpoint's optimizer moments.
     #[arg(long)]
     pub keep_optimizer: bool,
-    /// With --resume: continue even if --robot, --task, --critic-only-until or
-    /// --force-price-from differ from the checkpoint's.
+    /// With --resume: continue even if --robot, --task, the schedule (--critic-only-until,
+    /// --force-price-from, --actor-warmup) or the pick (--pick-gentlest-within,
+    /// --validation-reflex-force) differ from the checkpoint's.
     #[arg(long)]
     pub accept_changes: bool,
     /// Periodic deterministic evaluation every N steps.
@@ -136,6 +137,10 @@ pub struct TrainArgs {
     /// the lowest mean peak force (0: the fastest).
     #[arg(long)]
     pub pick_gentlest_within: Option<f64>,
+    /// Validate (the pick of `<out>.best.mpk`) in the training cells with this collision
+    /// reflex, N: the evaluation cell's is 30 (0: the training task's own).
+    #[arg(long)]
+    pub validation_reflex_force: Option<f64>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -254,9 +259,15 @@ impl PolicyArgs {
 pub struct EvalArgs {
     #[command(flatten)]
     pub who: PolicyArgs,
-    /// Number of fixed starts (the first N of configs/eval_starts.toml).
+    /// Number of fixed starts (the first N of configs/eval_starts.toml), or with --drawn of
+    /// drawn ones.
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
+    /// Instead of the fixed starts, draw each episode's start (and with a [randomize] table in
+    /// the task, its cell) from the task's training distribution, episode i with seed SEED + i:
+    /// starts no fixed evaluation shares.
+    #[arg(long, value_name = "SEED")]
+    pub drawn: Option<u64>,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -461,6 +472,9 @@ fn recipe_of(args: &TrainArgs) -> Result<Recipe> {
     r.force_price_from = args.force_price_from.unwrap_or(r.force_price_from);
     r.actor_warmup = args.actor_warmup.unwrap_or(r.actor_warmup);
     r.pick_gentlest_within = args.pick_gentlest_within.unwrap_or(r.pick_gentlest_within);
+    r.validation_reflex_force = args
+        .validation_reflex_force
+        .unwrap_or(r.validation_reflex_force);
     r.task = args.task.as_ref().map_or(r.task, here);
     r.sac = args.config.as_ref().map_or(r.sac, here);
     Ok(r)
@@ -618,12 +632,19 @@ pub fn print_report(title: &str, r: &EvalReport) {
 
 fn run_eval(args: &EvalArgs) -> Result<()> {
     let (mut env, mut policy) = args.who.build()?;
-    let r = evaluate(&mut env, policy.as_mut(), args.episodes)?;
+    let r = match args.drawn {
+        Some(seed) => validate(&mut env, policy.as_mut(), args.episodes, seed)?,
+        None => evaluate(&mut env, policy.as_mut(), args.episodes)?,
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
+        let starts = match args.drawn {
+            Some(seed) => format!("starts drawn from seed {seed}"),
+            None => "fixed starts".into(),
+        };
         let title = format!(
-            "{} on {}, {} fixed starts",
+            "{} on {}, {} {starts}",
             args.who.describe(),
             args.who.robot,
             r.episodes

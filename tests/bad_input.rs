@@ -405,6 +405,34 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "1000 evaluation episodes",
         ),
         case(
+            &[
+                "eval",
+                "--policy",
+                "scripted",
+                "--drawn",
+                "3",
+                "--episodes",
+                "0",
+            ],
+            "asked for 0 episodes on drawn starts; they must be in 1..=10000",
+        ),
+        case(
+            &[
+                "eval",
+                "--policy",
+                "scripted",
+                "--drawn",
+                "3",
+                "--episodes",
+                "20000",
+            ],
+            "asked for 20000 episodes on drawn starts",
+        ),
+        case(
+            &["eval", "--policy", "scripted", "--drawn", "-3"],
+            "unexpected argument '-3' found",
+        ),
+        case(
             &["eval", "--policy", "moment", "--stall-escape"],
             "--stall-escape applies to --policy model only",
         ),
@@ -487,6 +515,11 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             args: train(&["--pick-gentlest-within", "nan"], &out("p.mpk")),
             names: "pick_gentlest_within NaN must be in [0, 50]".into(),
         },
+        Case {
+            args: train(&["--validation-reflex-force", "1e9"], &out("r.mpk")),
+            names: "validation_reflex_force 1000000000 must be in [0, 1000] (N; 0: the task's own)"
+                .into(),
+        },
     ];
     let recipe = shipped("recipes/ur5e.toml");
     for (key, value, names) in [
@@ -524,6 +557,11 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "pick_gentlest_within",
             toml::Value::Float(-1.0),
             "pick_gentlest_within = -1 must be in [0, 50] (mean validation steps)",
+        ),
+        (
+            "validation_reflex_force",
+            toml::Value::Float(-1.0),
+            "validation_reflex_force = -1 must be in [0, 1000] (N; 0: the task's own)",
         ),
     ] {
         let p = write(
@@ -794,6 +832,13 @@ fn damaged_runs_and_checkpoints_are_refused_naming_the_part() {
         with(
             resume(&copy("pick", &|_| {}), &["--pick-gentlest-within", "2"]),
             "pick_gentlest_within: 0 stored, 2 given (pass --accept-changes",
+        ),
+        with(
+            resume(
+                &copy("reflex", &|_| {}),
+                &["--validation-reflex-force", "30"],
+            ),
+            "validation_reflex_force: 0 stored, 30 given (pass --accept-changes",
         ),
         with(
             resume(&copy("nobuf", &remove("buffer")), &[]),

@@ -10,7 +10,7 @@ use pegrl::sac::{Backend, ReplayBuffer, SacAgent, SacConfig};
 use pegrl::sim::PegInHoleEnv;
 use pegrl::study::eval::evaluate;
 use pegrl::study::pendulum::pendulum_config;
-use pegrl::study::train::{TrainOptions, train, train_with_demonstrator};
+use pegrl::study::train::{JudgingCells, TrainOptions, train, train_with_demonstrator};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -253,7 +253,14 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
     opts.eval_episodes = 1;
     opts.demo_episodes = 2;
     opts.demo_noise = 0.1;
-    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo), None).unwrap();
+    let s = train_with_demonstrator(
+        &mut env,
+        &tiny(),
+        &opts,
+        Some(&mut demo),
+        JudgingCells::default(),
+    )
+    .unwrap();
     assert_eq!(calls.get(), 400, "two Pendulum episodes of 200 steps");
     assert_eq!((s.steps, s.episodes), (600, 3));
     let csv = std::fs::read_to_string(dir.join("demo.csv")).unwrap();
@@ -264,14 +271,28 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
 
     opts.steps = 800;
     opts.resume = true;
-    train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo), None).unwrap();
+    train_with_demonstrator(
+        &mut env,
+        &tiny(),
+        &opts,
+        Some(&mut demo),
+        JudgingCells::default(),
+    )
+    .unwrap();
     assert_eq!(calls.get(), 400, "a resumed run takes no demonstrations");
 
     opts.resume = false;
     opts.init = Some(out.clone());
     opts.out = Some(dir.join("tuned.mpk"));
     opts.steps = 500;
-    let s = train_with_demonstrator(&mut env, &tiny(), &opts, Some(&mut demo), None).unwrap();
+    let s = train_with_demonstrator(
+        &mut env,
+        &tiny(),
+        &opts,
+        Some(&mut demo),
+        JudgingCells::default(),
+    )
+    .unwrap();
     assert_eq!(
         calls.get(),
         800,
@@ -774,23 +795,38 @@ fn eval_returns(csv: &str, kind: &str) -> Vec<(u64, f64)> {
 }
 
 /// An evaluation cell is judged beside every evaluation of the training environment, on its own
-/// figures, and leaves the training untouched.
+/// figures, a validation cell instead of it; neither changes the training.
 #[test]
-fn the_evaluation_cell_is_judged_beside_the_training_one_and_changes_no_learning() {
+fn the_evaluation_and_validation_cells_judge_on_their_own_figures_and_change_no_learning() {
     let dir = tmp_dir("cell");
     let mut opts = TrainOptions::new(700, 4);
     opts.progress = false;
     opts.eval_every = 200;
     opts.eval_episodes = 2;
-    opts.out = Some(dir.join("plain.mpk"));
+    opts.keep_best = true;
+    let named = |name: &str| TrainOptions {
+        out: Some(dir.join(name)),
+        ..opts.clone()
+    };
+    let (plain, judged, validated) = (named("plain.mpk"), named("cell.mpk"), named("valid.mpk"));
     let mut env = Pendulum::new(3);
-    train_with_demonstrator(&mut env, &tiny(), &opts, None, None).unwrap();
-    opts.out = Some(dir.join("cell.mpk"));
+    let train = train_with_demonstrator;
+    train(&mut env, &tiny(), &plain, None, JudgingCells::default()).unwrap();
     let mut cell = DoubledReward(Pendulum::new(3));
-    train_with_demonstrator(&mut env, &tiny(), &opts, None, Some(&mut cell)).unwrap();
+    let cells = JudgingCells {
+        eval: Some(&mut cell),
+        validation: None,
+    };
+    train(&mut env, &tiny(), &judged, None, cells).unwrap();
+    let mut cell = DoubledReward(Pendulum::new(3));
+    let cells = JudgingCells {
+        eval: None,
+        validation: Some(&mut cell),
+    };
+    train(&mut env, &tiny(), &validated, None, cells).unwrap();
 
     let read = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap();
-    let (plain, judged) = (read("plain.csv"), read("cell.csv"));
+    let (plain, judged, validated) = (read("plain.csv"), read("cell.csv"), read("valid.csv"));
     let episodes = |csv: &str| -> Vec<String> {
         let rows = csv.lines().filter(|l| l.starts_with("episode,"));
         // Everything but the speed column.
@@ -798,7 +834,28 @@ fn the_evaluation_cell_is_judged_beside_the_training_one_and_changes_no_learning
             .collect()
     };
     assert_eq!(episodes(&plain), episodes(&judged), "the same learning");
+    assert_eq!(episodes(&plain), episodes(&validated), "the same learning");
     assert_eq!(eval_returns(&plain, "eval"), eval_returns(&judged, "eval"));
+    assert_eq!(
+        eval_returns(&plain, "eval"),
+        eval_returns(&validated, "eval")
+    );
+    let (valid, doubled) = (
+        eval_returns(&plain, "valid"),
+        eval_returns(&validated, "valid"),
+    );
+    assert_eq!(
+        valid.len(),
+        4,
+        "three periodic validations and the final one: {plain}"
+    );
+    for ((step, ret), (doubled_step, doubled_ret)) in valid.iter().zip(&doubled) {
+        assert_eq!(step, doubled_step);
+        assert!(
+            (doubled_ret - 2.0 * ret).abs() < 1e-3 * ret.abs().max(1.0),
+            "validated in the doubled cell: {doubled_ret} against {ret}"
+        );
+    }
     assert!(eval_returns(&plain, "eval_cell").is_empty());
     let (evals, cells) = (
         eval_returns(&judged, "eval"),
@@ -819,12 +876,16 @@ fn the_evaluation_cell_is_judged_beside_the_training_one_and_changes_no_learning
         fingerprint(agent.actor())
     };
     assert_eq!(load("plain.mpk"), load("cell.mpk"));
+    assert_eq!(load("plain.mpk"), load("valid.mpk"));
 
     // A cell with fewer starts than an evaluation takes is refused before training.
     opts.out = Some(dir.join("refused.mpk"));
     let mut small = DoubledReward(Pendulum::new(1));
-    let err =
-        train_with_demonstrator(&mut env, &tiny(), &opts, None, Some(&mut small)).unwrap_err();
+    let cells = JudgingCells {
+        eval: Some(&mut small),
+        validation: None,
+    };
+    let err = train_with_demonstrator(&mut env, &tiny(), &opts, None, cells).unwrap_err();
     assert!(
         err.to_string().contains("evaluation cell's fixed starts"),
         "{err}"

@@ -129,3 +129,28 @@ fn training_episodes_draw_new_cells_and_evaluation_stays_nominal() {
     again.reset(&mut rng).unwrap();
     assert_eq!(again.task().physics.friction, frictions[0]);
 }
+
+/// `pegrl eval --drawn SEED --json` with the scripted search on the UR5e's randomized cells.
+fn drawn_eval(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["eval", "--policy", "scripted", "--episodes", "3", "--json"];
+    all.extend_from_slice(args);
+    let out = crate::cli_support::pegrl().args(&all).output().unwrap();
+    assert!(out.status.success(), "{}", crate::cli_support::stderr(&out));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn eval_on_drawn_starts_repeats_with_its_seed_and_leaves_the_fixed_starts() {
+    let task = ["--task", "configs/task-randomized.toml"];
+    let drawn = |seed: &str| drawn_eval(&[&task[..], &["--drawn", seed]].concat());
+    let (a, again, other) = (drawn("11"), drawn("11"), drawn("12"));
+    let fixed = drawn_eval(&task);
+    assert_eq!(a, again, "the same seed draws the same starts and cells");
+    assert_eq!(a["episodes"], 3);
+    for b in [&other, &fixed] {
+        assert_ne!(
+            a["returns"], b["returns"],
+            "other starts give other episodes"
+        );
+    }
+}

@@ -18,7 +18,7 @@ use crate::sac::SacConfig;
 use crate::sim::PegInHoleEnv;
 use crate::sim::bench::{EnvBench, bench_env};
 use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
-use crate::study::train::{TrainOptions, train_with_demonstrator};
+use crate::study::train::{JudgingCells, TrainOptions, train_with_demonstrator};
 
 /// Everything `pegrl bench` measures.
 #[derive(Debug, Clone, Serialize)]
@@ -52,7 +52,7 @@ pub fn training_throughput(
         opts.demo_episodes = DEMOS;
         let mut script = ScriptedPolicy::new(task, ScriptParams::moment());
         let start = Instant::now();
-        train_with_demonstrator(env, cfg, &opts, Some(&mut script), None)?;
+        train_with_demonstrator(env, cfg, &opts, Some(&mut script), JudgingCells::default())?;
         Ok(start.elapsed().as_secs_f64())
     };
     let short = timed_run(warm)?;

@@ -11,9 +11,9 @@ use crate::error::{Error, Result};
 use crate::sac::SacConfig;
 use crate::sim::PegInHoleEnv;
 use crate::sim::scripted::ScriptedPolicy;
-use crate::study::recipe::Recipe;
+use crate::study::recipe::{Recipe, validation_reflex_error};
 use crate::study::train::{
-    TrainOptions, TrainSummary, best_path, in_eval_cell, train_with_demonstrator,
+    JudgingCells, TrainOptions, TrainSummary, best_path, in_eval_cell, train_with_demonstrator,
 };
 
 /// Where a run's files go and how it starts; everything else is the recipe's.
@@ -86,9 +86,27 @@ pub fn train_recipe(recipe: &Recipe, run: &RunSettings) -> Result<TrainSummary> 
     opts.task_config = task_text(&task)?;
     opts.recipe = Some(recipe.to_toml_string());
     let mut script = ScriptedPolicy::new(&task, recipe.demonstrator.params());
-    let mut cell = evaluation_cell(&recipe.robot, &opts.task_config)?;
-    let cell = cell.as_mut().map(|c| c as &mut dyn Environment);
-    train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script), cell)
+    let mut eval = evaluation_cell(&recipe.robot, &opts.task_config)?;
+    let mut validation = validation_cell(recipe, &task)?;
+    let cells = JudgingCells {
+        eval: eval.as_mut().map(|c| c as &mut dyn Environment),
+        validation: validation.as_mut().map(|c| c as &mut dyn Environment),
+    };
+    train_with_demonstrator(&mut env, &sac, &opts, Some(&mut script), cells)
+}
+
+/// The training cells with the recipe's `validation_reflex_force`, when it sets one.
+fn validation_cell(recipe: &Recipe, task: &TaskConfig) -> Result<Option<PegInHoleEnv>> {
+    let force = recipe.validation_reflex_force;
+    if let Some(e) = validation_reflex_error(force) {
+        return Err(Error::Invalid(format!("validation_reflex_force {e}")));
+    }
+    if force == 0.0 {
+        return Ok(None);
+    }
+    let mut task = task.clone();
+    task.physics.reflex_force = force;
+    PegInHoleEnv::by_name(&recipe.robot, task).map(Some)
 }
 
 /// The cell `pegrl eval` judges agents in (`configs/task.toml`), unless the run trains in it:

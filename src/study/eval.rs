@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{Environment, Outcome};
 use crate::error::{Error, Result};
+use crate::study::recipe::MAX_VALIDATION_EPISODES;
 
 pub use crate::env::Policy;
 
@@ -70,10 +71,10 @@ pub fn validate(
     episodes: usize,
     seed: u64,
 ) -> Result<EvalReport> {
-    if episodes == 0 {
-        return Err(Error::Invalid(
-            "validation needs at least one episode".into(),
-        ));
+    if episodes == 0 || episodes > MAX_VALIDATION_EPISODES {
+        return Err(Error::Invalid(format!(
+            "asked for {episodes} episodes on drawn starts; they must be in 1..={MAX_VALIDATION_EPISODES}"
+        )));
     }
     evaluate_from(env, policy, episodes, &mut |env, index| {
         env.reset(&mut StdRng::seed_from_u64(seed.wrapping_add(index as u64)))

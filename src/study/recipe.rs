@@ -20,6 +20,8 @@ pub const MAX_DEMO_NOISE: f32 = 1.0;
 pub const MAX_VALIDATION_EPISODES: usize = 10_000;
 /// Upper bound of `pick_gentlest_within`, in mean validation steps (an episode's limit is 200).
 pub const MAX_GENTLEST_WITHIN: f64 = 50.0;
+/// Upper bound of `validation_reflex_force`, N (the task's collision limit is 50 N).
+pub const MAX_VALIDATION_REFLEX: f64 = 1_000.0;
 
 /// The scripted search whose episodes are the demonstrations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -87,6 +89,12 @@ pub struct Recipe {
     /// mean validation steps of the fastest (`crate::study::pick`; absent or 0: the fastest).
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub pick_gentlest_within: f64,
+    /// The validation episodes (the pick) run the training cells with this collision reflex
+    /// (N), the evaluation cell's, so the pick weighs the force of the arm as it is judged
+    /// (absent or 0: the training task's own, none in the shipped cells; docs/experiments.md,
+    /// 2026-12-24).
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub validation_reflex_force: f64,
     /// Task configuration file; a relative path is taken from the project root.
     pub task: PathBuf,
     /// SAC hyperparameter file; a relative path is taken from the project root.
@@ -112,6 +120,7 @@ impl Default for Recipe {
             force_price_from: 0,
             actor_warmup: 0,
             pick_gentlest_within: 0.0,
+            validation_reflex_force: 0.0,
             task: "configs/task.toml".into(),
             sac: "configs/sac.toml".into(),
         }
@@ -130,6 +139,12 @@ fn is_zero_f64(v: &f64) -> bool {
 pub fn gentlest_within_error(steps: f64) -> Option<String> {
     (!(0.0..=MAX_GENTLEST_WITHIN).contains(&steps))
         .then(|| format!("{steps} must be in [0, {MAX_GENTLEST_WITHIN}] (mean validation steps)"))
+}
+
+/// Why a `validation_reflex_force` is out of range, if it is.
+pub fn validation_reflex_error(force: f64) -> Option<String> {
+    (!(0.0..=MAX_VALIDATION_REFLEX).contains(&force))
+        .then(|| format!("{force} must be in [0, {MAX_VALIDATION_REFLEX}] (N; 0: the task's own)"))
 }
 
 /// Why `demo_episodes` is out of range, if it is (shared by the recipe and the loop's checks).
@@ -160,10 +175,10 @@ pub fn stored_step(recipe: Option<&toml::Table>, key: &str) -> u64 {
     (recipe.and_then(|r| r.get(key)?.as_integer())).map_or(0, |v| v.max(0) as u64)
 }
 
-/// The pick's steps tolerance of a stored recipe (read by key, as [`stored_step`]); 0 when
-/// absent, its default.
-pub fn stored_gentlest_within(recipe: Option<&toml::Table>) -> f64 {
-    let value = recipe.and_then(|r| r.get("pick_gentlest_within"));
+/// The number a stored recipe (read by key, as [`stored_step`]) gives under `key`, e.g. the
+/// pick's `pick_gentlest_within`; 0 when absent, which is every such key's default.
+pub fn stored_number(recipe: Option<&toml::Table>, key: &str) -> f64 {
+    let value = recipe.and_then(|r| r.get(key));
     value
         .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
         .unwrap_or(0.0)
@@ -255,6 +270,9 @@ impl Recipe {
         }
         if let Some(e) = gentlest_within_error(self.pick_gentlest_within) {
             return Err(bad(format!("pick_gentlest_within = {e}")));
+        }
+        if let Some(e) = validation_reflex_error(self.validation_reflex_force) {
+            return Err(bad(format!("validation_reflex_force = {e}")));
         }
         Ok(())
     }

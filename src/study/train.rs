@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use super::eval::{EvalReport, evaluate, validate};
 use super::pick::{Front, Validation};
 use super::recipe::{
-    Recipe, demo_episodes_error, demo_noise_error, gentlest_within_error, stored_gentlest_within,
+    Recipe, demo_episodes_error, demo_noise_error, gentlest_within_error, stored_number,
     stored_step, validation_episodes_error,
 };
 use super::run_files::{RunFiles, SetState};
@@ -114,6 +114,10 @@ pub struct TrainOptions {
     /// The pick keeps the gentlest agent within this many mean validation steps of the
     /// fastest (`Recipe::pick_gentlest_within`; 0: the fastest).
     pub pick_gentlest_within: f64,
+    /// The validations' collision reflex (`Recipe::validation_reflex_force`; 0: the training
+    /// task's own). The caller builds that cell ([`JudgingCells::validation`]); the run checks
+    /// a resume against it.
+    pub validation_reflex_force: f64,
     /// With `resume`: continue even if `env_name` or `task_config` differ from the
     /// checkpoint's (otherwise refused, naming the stored values).
     pub accept_changes: bool,
@@ -210,6 +214,7 @@ impl TrainOptions {
             force_price_from: recipe.force_price_from,
             actor_warmup: recipe.actor_warmup,
             pick_gentlest_within: recipe.pick_gentlest_within,
+            validation_reflex_force: recipe.validation_reflex_force,
             accept_changes: false,
             stop: None,
         }
@@ -335,7 +340,17 @@ pub fn train(
     config: &SacConfig,
     opts: &TrainOptions,
 ) -> Result<TrainSummary> {
-    train_with_demonstrator(env, config, opts, None, None)
+    train_with_demonstrator(env, config, opts, None, JudgingCells::default())
+}
+
+/// The environments a run judges its agent in besides the training one (each `None`: the
+/// training environment alone).
+#[derive(Default)]
+pub struct JudgingCells<'a> {
+    /// The evaluation cell, when it is not the training one ("eval_cell" rows).
+    pub eval: Option<&'a mut (dyn Environment + 'a)>,
+    /// The validations' cells (the pick), when they are not the training environment's.
+    pub validation: Option<&'a mut (dyn Environment + 'a)>,
 }
 
 /// [`train`], seeding the replay buffer of a run from scratch with `opts.demo_episodes`
@@ -346,19 +361,20 @@ pub fn train(
 /// scratch and fine-tuned runs see the same demonstrations and differ only in the initial
 /// agent); resumed runs take none, their demonstrations are reloaded from `<out>.demos`.
 ///
-/// With `eval_cell`, every periodic and the final evaluation also run the deterministic
+/// With `cells.eval`, every periodic and the final evaluation also run the deterministic
 /// policy on that environment's fixed starts ("eval_cell" rows): the cell the agent is judged
-/// in, when it is not the one it trains in. It draws no random numbers, so the run learns the
+/// in, when it is not the one it trains in. With `cells.validation`, the validations run there
+/// instead of in `env`. Neither draws from the run's random numbers, so the run learns the
 /// same either way.
 pub fn train_with_demonstrator<'a>(
     env: &mut dyn Environment,
     config: &SacConfig,
     opts: &'a TrainOptions,
     demonstrator: Option<&mut dyn Policy>,
-    eval_cell: Option<&'a mut (dyn Environment + 'a)>,
+    cells: JudgingCells<'a>,
 ) -> Result<TrainSummary> {
     check_options(env, config, opts)?;
-    if let Some(cell) = &eval_cell {
+    for cell in [&cells.eval, &cells.validation].into_iter().flatten() {
         check_eval_cell(env, &**cell, opts)?;
     }
     let files = match &opts.out {
@@ -371,7 +387,7 @@ pub fn train_with_demonstrator<'a>(
         None => None,
     };
     let mut run = Run::open(env, config, opts, files)?;
-    run.eval_cell = eval_cell;
+    run.cells = cells;
     run.demonstrate(env, demonstrator)?;
     run.learn(env)?;
     run.finish(env)
@@ -521,15 +537,19 @@ fn check_same_run(meta: &CheckpointMeta, opts: &TrainOptions, out: &Path) -> Res
         .recipe
         .as_deref()
         .and_then(|s| toml::from_str::<toml::Table>(s).ok());
-    let stored = stored_gentlest_within(table.as_ref());
-    if stored != opts.pick_gentlest_within {
-        // The front of one rule may have dropped the agent the other would pick.
-        return Err(Error::Invalid(format!(
-            "cannot resume: the pick differs from the one {} was trained with: \
-             pick_gentlest_within: {stored} stored, {} given ({hint})",
-            out.display(),
-            opts.pick_gentlest_within
-        )));
+    // The front of one rule or validation may have dropped the agent the other would pick.
+    for (key, given) in [
+        ("pick_gentlest_within", opts.pick_gentlest_within),
+        ("validation_reflex_force", opts.validation_reflex_force),
+    ] {
+        let stored = stored_number(table.as_ref(), key);
+        if stored != given {
+            return Err(Error::Invalid(format!(
+                "cannot resume: the pick differs from the one {} was trained with: \
+                 {key}: {stored} stored, {given} given ({hint})",
+                out.display(),
+            )));
+        }
     }
     Ok(())
 }
@@ -622,8 +642,8 @@ struct Run<'a> {
     set_state: SetState,
     /// Env step of the newest complete checkpoint set on disk.
     last_saved: Option<u64>,
-    /// The cell the agent is judged in, when it is not the training one ("eval_cell" rows).
-    eval_cell: Option<&'a mut (dyn Environment + 'a)>,
+    /// Where the agent is evaluated and validated besides the training environment.
+    cells: JudgingCells<'a>,
 }
 
 /// The agent a run starts from, its step count, and (resume) its checkpoint's metadata.
@@ -800,7 +820,7 @@ impl<'a> Run<'a> {
             run_steps: opts.steps.saturating_sub(start_step),
             bar: progress_bar(opts, start_step),
             last_saved: meta.as_ref().map(|m| m.env_steps),
-            eval_cell: None,
+            cells: JudgingCells::default(),
             random_action: vec![0.0f32; sizes.1],
             opts,
             files,
@@ -1114,7 +1134,7 @@ impl<'a> Run<'a> {
     /// The deterministic policy in the evaluation cell, logged as an "eval_cell" row; `Some(())`
     /// also for a run without a cell, `None` when a stop signal came during it.
     fn logged_cell_eval(&mut self, step: u64, sps: f64) -> Result<Option<()>> {
-        let Some(cell) = self.eval_cell.take() else {
+        let Some(cell) = self.cells.eval.take() else {
             return Ok(Some(()));
         };
         let (episodes, stop) = (self.opts.eval_episodes, self.opts.stop.clone());
@@ -1125,14 +1145,14 @@ impl<'a> Run<'a> {
             };
             evaluate(&mut env, &mut Deterministic(agent), episodes).map_err(in_eval_cell)
         });
-        self.eval_cell = Some(cell);
+        self.cells.eval = Some(cell);
         Ok(report?.map(|_| ()))
     }
 
     /// The final evaluation in the evaluation cell, if the run has one: like the final `eval`,
     /// it runs to its end whatever signal comes, so a finished run's log is complete.
     fn log_final_cell_eval(&mut self, step: u64, sps: f64) -> Result<()> {
-        let Some(cell) = self.eval_cell.as_deref_mut() else {
+        let Some(cell) = self.cells.eval.as_deref_mut() else {
             return Ok(());
         };
         let mut policy = Deterministic(&mut self.agent);
@@ -1178,10 +1198,16 @@ impl<'a> Run<'a> {
             .opts
             .validation_episodes
             .unwrap_or(self.opts.eval_episodes);
-        let Some(v) = self.logged_eval("valid", step, sps, |agent| {
-            validate(env, &mut Deterministic(agent), episodes, VALIDATION_SEED)
-        })?
-        else {
+        let mut cell = self.cells.validation.take();
+        let judged: &mut dyn Environment = match cell.as_deref_mut() {
+            Some(cell) => cell,
+            None => env,
+        };
+        let v = self.logged_eval("valid", step, sps, |agent| {
+            validate(judged, &mut Deterministic(agent), episodes, VALIDATION_SEED)
+        });
+        self.cells.validation = cell;
+        let Some(v) = v? else {
             return Ok(());
         };
         if self.agent.non_finite().is_some() {
