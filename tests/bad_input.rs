@@ -248,6 +248,17 @@ fn scripted_eval_on(task: &Path) -> Vec<String> {
 fn handwritten(dir: &Path) -> Vec<Case> {
     let d = dir.display().to_string();
     let out = |name: &str| format!("{d}/{name}");
+    let drawn = |n| {
+        [
+            "eval",
+            "--policy",
+            "scripted",
+            "--drawn",
+            "3",
+            "--episodes",
+            n,
+        ]
+    };
     let folder = format!("{d}/folder.mpk");
     std::fs::create_dir_all(&folder).unwrap();
     let fifo = format!("{d}/fifo.mpk");
@@ -405,29 +416,10 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "1000 evaluation episodes",
         ),
         case(
-            &[
-                "eval",
-                "--policy",
-                "scripted",
-                "--drawn",
-                "3",
-                "--episodes",
-                "0",
-            ],
+            &drawn("0"),
             "asked for 0 episodes on drawn starts; they must be in 1..=10000",
         ),
-        case(
-            &[
-                "eval",
-                "--policy",
-                "scripted",
-                "--drawn",
-                "3",
-                "--episodes",
-                "20000",
-            ],
-            "asked for 20000 episodes on drawn starts",
-        ),
+        case(&drawn("20000"), "asked for 20000 episodes on drawn starts"),
         case(
             &["eval", "--policy", "scripted", "--drawn", "-3"],
             "unexpected argument '-3' found",

@@ -253,14 +253,11 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
     opts.eval_episodes = 1;
     opts.demo_episodes = 2;
     opts.demo_noise = 0.1;
-    let s = train_with_demonstrator(
-        &mut env,
-        &tiny(),
-        &opts,
-        Some(&mut demo),
-        JudgingCells::default(),
-    )
-    .unwrap();
+    let mut run = |opts: &TrainOptions| {
+        train_with_demonstrator(&mut env, &tiny(), opts, Some(&mut demo), Default::default())
+            .unwrap()
+    };
+    let s = run(&opts);
     assert_eq!(calls.get(), 400, "two Pendulum episodes of 200 steps");
     assert_eq!((s.steps, s.episodes), (600, 3));
     let csv = std::fs::read_to_string(dir.join("demo.csv")).unwrap();
@@ -271,28 +268,14 @@ fn demonstrations_fill_the_buffer_except_on_resume() {
 
     opts.steps = 800;
     opts.resume = true;
-    train_with_demonstrator(
-        &mut env,
-        &tiny(),
-        &opts,
-        Some(&mut demo),
-        JudgingCells::default(),
-    )
-    .unwrap();
+    run(&opts);
     assert_eq!(calls.get(), 400, "a resumed run takes no demonstrations");
 
     opts.resume = false;
     opts.init = Some(out.clone());
     opts.out = Some(dir.join("tuned.mpk"));
     opts.steps = 500;
-    let s = train_with_demonstrator(
-        &mut env,
-        &tiny(),
-        &opts,
-        Some(&mut demo),
-        JudgingCells::default(),
-    )
-    .unwrap();
+    let s = run(&opts);
     assert_eq!(
         calls.get(),
         800,
