@@ -445,6 +445,8 @@ pub const MAX_EPISODE_STEPS: usize = 100_000;
 /// Largest length of the task: peg, hole, start ranges, step size (m).
 pub const MAX_LENGTH: f64 = 1.0;
 pub const MAX_CONTROL_HZ: f64 = 10_000.0;
+/// Largest collision reflex threshold a randomization may draw (N).
+pub const MAX_REFLEX_FORCE: f64 = 1_000.0;
 
 /// Domain randomization: the cell each training episode is drawn from (`[randomize]`).
 /// Evaluation never draws from it; it always runs on the nominal cell (or on a variant that
@@ -471,6 +473,10 @@ pub struct RandomizeConfig {
     /// draw, so a task without it trains as before it existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ft_noise: Option<[[f64; 2]; 2]>,
+    /// Collision reflex threshold (`physics.reflex_force`, N), uniform in [lo, hi]: a policy
+    /// cannot count on where the arm stops it. Absent: the nominal reflex, and no draw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reflex_force: Option<[f64; 2]>,
 }
 
 /// The whole task (`configs/task.toml`).
@@ -803,6 +809,15 @@ impl RandomizeConfig {
             check(ok, path, || {
                 format!(
                     "randomize.ft_noise = {:?} must be [lo, hi], each [force N, torque N·m], with 0 ≤ lo ≤ hi",
+                    [lo, hi]
+                )
+            })?;
+        }
+        if let Some([lo, hi]) = self.reflex_force {
+            let ok = hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= MAX_REFLEX_FORCE;
+            check(ok, path, || {
+                format!(
+                    "randomize.reflex_force = {:?} must be [lo, hi] N with 0 ≤ lo ≤ hi ≤ {MAX_REFLEX_FORCE}",
                     [lo, hi]
                 )
             })?;

@@ -645,6 +645,16 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         &p,
         "randomize.ft_noise = [[1.0, 0.0], [0.5, 0.0]] must be [lo, hi]",
     ));
+    let reflex_range = with_leaf(
+        &shipped("task-randomized.toml"),
+        "randomize.reflex_force",
+        Some(toml::Value::Array(vec![f(60.0), f(30.0)])),
+    );
+    let p = write(dir, "task-reflex-range.toml", &reflex_range);
+    cases.push(eval_on(
+        &p,
+        "randomize.reflex_force = [60.0, 30.0] must be [lo, hi] N with 0 ≤ lo ≤ hi ≤ 1000",
+    ));
     task_case(
         "reward.alpha_force_excess",
         f(3.0),

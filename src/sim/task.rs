@@ -230,7 +230,8 @@ pub fn sample_start<R: Rng>(cfg: &StartConfig, rng: &mut R) -> EpisodeStart {
 }
 
 /// A training cell drawn from `ranges` around `nominal`: friction, hole position, clearance,
-/// hole-position-error radius and the arm's servo response. Everything else stays nominal.
+/// hole-position-error radius, the arm's servo response and, when ranged, the F/T noise and
+/// the collision reflex. Everything else stays nominal.
 pub fn sample_cell<R: Rng>(
     nominal: &TaskConfig,
     ranges: &RandomizeConfig,
@@ -259,6 +260,9 @@ pub fn sample_cell<R: Rng>(
     if let Some([lo, hi]) = ranges.ft_noise {
         let u = rng.gen_range(0.0..=1.0);
         cell.physics.ft_noise = [0, 1].map(|i| lo[i] + u * (hi[i] - lo[i]));
+    }
+    if let Some(r) = ranges.reflex_force {
+        cell.physics.reflex_force = uniform(rng, r);
     }
     cell.randomize = None;
     cell
@@ -481,6 +485,28 @@ mod tests {
             .map(|_| sample_cell(&t, &ranges, &mut noisy).physics.ft_noise[0])
             .collect();
         assert!(levels.iter().any(|&v| v < 0.2) && levels.iter().any(|&v| v > 1.8));
+    }
+
+    /// A reflex range draws each cell's threshold from it, after every other draw: the cells'
+    /// other values are those drawn without it.
+    #[test]
+    fn the_reflex_is_drawn_only_when_ranged() {
+        let path = crate::config::project_root().join("configs/task-randomized.toml");
+        let t = TaskConfig::load(&path).unwrap();
+        let mut ranges = t.randomize.clone().unwrap();
+        let mut plain = StdRng::seed_from_u64(9);
+        let first = sample_cell(&t, &ranges, &mut plain);
+        assert_eq!(first.physics.reflex_force, t.physics.reflex_force);
+        ranges.reflex_force = Some([30.0, 70.0]);
+        let mut drawn = StdRng::seed_from_u64(9);
+        let cell = sample_cell(&t, &ranges, &mut drawn);
+        assert_eq!(cell.physics.friction, first.physics.friction);
+        assert_eq!(cell.physics.servo_damping, first.physics.servo_damping);
+        let thresholds: Vec<f64> = std::iter::once(cell.physics.reflex_force)
+            .chain((0..200).map(|_| sample_cell(&t, &ranges, &mut drawn).physics.reflex_force))
+            .collect();
+        assert!(thresholds.iter().all(|f| (30.0..=70.0).contains(f)));
+        assert!(thresholds.iter().any(|&f| f < 34.0) && thresholds.iter().any(|&f| f > 66.0));
     }
 
     #[test]
