@@ -15,6 +15,13 @@ mod cli;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
+    // A reader that stops early (`pegrl eval | head -3`) ends the process as it does other Unix
+    // tools, by SIGPIPE, instead of a panic in `println!`. Every file pegrl writes is written
+    // whole and renamed into place, so no write is left half done.
+    // SAFETY: at the start of main, before any thread exists; SIG_DFL is a valid disposition.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let args = match cli::Cli::try_parse() {
         Ok(args) => args,
         Err(err) => return clap_exit(&err),

@@ -471,3 +471,27 @@ fn a_stopped_fine_tune_prints_a_resume_command_that_runs() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(assert_consistent(&out), step + 100);
 }
+
+/// A reader that closes the pipe before pegrl writes (`pegrl eval | head -0`) ends it by
+/// SIGPIPE, quietly: no panic, no backtrace.
+#[test]
+fn a_closed_stdout_ends_the_process_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pegrl"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["eval", "--policy", "straight", "--episodes", "1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(
+        o.status.signal(),
+        Some(libc::SIGPIPE),
+        "{:?}: {err}",
+        o.status
+    );
+}
