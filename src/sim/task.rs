@@ -487,26 +487,31 @@ mod tests {
         assert!(levels.iter().any(|&v| v < 0.2) && levels.iter().any(|&v| v > 1.8));
     }
 
-    /// A reflex range draws each cell's threshold from it, after every other draw: the cells'
-    /// other values are those drawn without it.
+    /// The fine-tune's cells draw each threshold from their reflex range, after every other
+    /// draw: without the range the same seed gives the same cells with the nominal reflex.
     #[test]
     fn the_reflex_is_drawn_only_when_ranged() {
-        let path = crate::config::project_root().join("configs/task-randomized.toml");
+        let path =
+            crate::config::project_root().join("configs/task-randomized-panda-disk-reflex.toml");
         let t = TaskConfig::load(&path).unwrap();
-        let mut ranges = t.randomize.clone().unwrap();
-        let mut plain = StdRng::seed_from_u64(9);
-        let first = sample_cell(&t, &ranges, &mut plain);
-        assert_eq!(first.physics.reflex_force, t.physics.reflex_force);
-        ranges.reflex_force = Some([30.0, 70.0]);
-        let mut drawn = StdRng::seed_from_u64(9);
-        let cell = sample_cell(&t, &ranges, &mut drawn);
-        assert_eq!(cell.physics.friction, first.physics.friction);
-        assert_eq!(cell.physics.servo_damping, first.physics.servo_damping);
-        let thresholds: Vec<f64> = std::iter::once(cell.physics.reflex_force)
-            .chain((0..200).map(|_| sample_cell(&t, &ranges, &mut drawn).physics.reflex_force))
+        let ranged = t.randomize.clone().unwrap();
+        assert_eq!(ranged.reflex_force, Some([30.0, 90.0]));
+        let unranged = RandomizeConfig {
+            reflex_force: None,
+            ..ranged.clone()
+        };
+        let draw =
+            |ranges: &RandomizeConfig| sample_cell(&t, ranges, &mut StdRng::seed_from_u64(9));
+        let (with, without) = (draw(&ranged), draw(&unranged));
+        assert_eq!(without.physics.reflex_force, t.physics.reflex_force);
+        assert_eq!(with.physics.friction, without.physics.friction);
+        assert_eq!(with.physics.servo_damping, without.physics.servo_damping);
+        let mut rng = StdRng::seed_from_u64(10);
+        let thresholds: Vec<f64> = (0..200)
+            .map(|_| sample_cell(&t, &ranged, &mut rng).physics.reflex_force)
             .collect();
-        assert!(thresholds.iter().all(|f| (30.0..=70.0).contains(f)));
-        assert!(thresholds.iter().any(|&f| f < 34.0) && thresholds.iter().any(|&f| f > 66.0));
+        assert!(thresholds.iter().all(|f| (30.0..=90.0).contains(f)));
+        assert!(thresholds.iter().any(|&f| f < 34.0) && thresholds.iter().any(|&f| f > 86.0));
     }
 
     #[test]
