@@ -65,6 +65,8 @@ pub struct RunResult {
     /// agent that transfers zero-shot reaches 95 % before its actor has taken a step: this is
     /// when fine-tuning has (re)learned the skill.
     pub first_95_learning: Option<f64>,
+    /// `first_95_learning` in the evaluation cell (logs that have "eval_cell" rows).
+    pub first_95_learning_cell: Option<f64>,
     /// Lowest periodic evaluation after `first_95`, %.
     pub min_after_95: Option<f64>,
     /// Lowest periodic evaluation after `first_95_learning`, %: a fine-tune's drop when its
@@ -155,6 +157,8 @@ pub fn evaluate_run(
     let min_after_95_cell = lowest(&curve.cell_success);
     let min_after_95_learning =
         first_95_learning.and_then(|from| TrainingCurve::lowest_after(&curve.eval_success, from));
+    let first_95_learning_cell =
+        TrainingCurve::first_after(&curve.cell_success, 95.0, critic_only_until as f64);
     Ok(RunResult {
         name: name.to_string(),
         seed,
@@ -165,6 +169,7 @@ pub fn evaluate_run(
         other_arm: AgentFigures::of(&other),
         first_95,
         first_95_learning,
+        first_95_learning_cell,
         min_after_95,
         min_after_95_learning,
         min_after_95_escape,
@@ -239,6 +244,9 @@ pub struct RecipeSpread {
     /// The same with the fine-tuning's first 95 % once its actor learns (`first_95_learning`).
     pub first_95_learning_vs_scratch_per_seed: Vec<f64>,
     pub first_95_learning_vs_scratch: Option<Spread>,
+    /// The same with that first 95 % in the evaluation cell (`first_95_learning_cell`).
+    pub first_95_learning_cell_vs_scratch_per_seed: Vec<f64>,
+    pub first_95_learning_cell_vs_scratch: Option<Spread>,
 }
 
 /// A fine-tuning run's `first` 95 % over the first 95 % of the run from scratch on its arm
@@ -278,6 +286,7 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
             };
             let from_start = ratios(|r| r.first_95);
             let learning = ratios(|r| r.first_95_learning);
+            let learning_cell = ratios(|r| r.first_95_learning_cell);
             RecipeSpread {
                 name: name.to_string(),
                 seeds: mine.len(),
@@ -302,6 +311,8 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 first_95_vs_scratch_per_seed: from_start,
                 first_95_learning_vs_scratch: Spread::of(&learning),
                 first_95_learning_vs_scratch_per_seed: learning,
+                first_95_learning_cell_vs_scratch: Spread::of(&learning_cell),
+                first_95_learning_cell_vs_scratch_per_seed: learning_cell,
             }
         })
         .collect()
@@ -344,7 +355,8 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
           first 95 % after its critic-only phase, when its own actor has learned the skill.";
     if runs.iter().any(|r| r.min_after_95_cell.is_some()) {
         s += " \"eval cell\": the lowest on the same starts in the evaluation cell \
-              (`configs/task.toml`), for runs that train in another cell.";
+              (`configs/task.toml`), for runs that train in another cell; \"learning, eval \
+              cell\": a fine-tuning's first 95 % after its critic-only phase there.";
     }
     s += "\n\n\
           | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % | first 95 % vs scratch |\n\
@@ -362,6 +374,13 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             ratio += &format!(
                 "; learning {}",
                 ratio_cell(learning, &r.first_95_learning_vs_scratch_per_seed)
+            );
+        }
+        if !r.first_95_learning_cell_vs_scratch_per_seed.is_empty() {
+            let cell = &r.first_95_learning_cell_vs_scratch;
+            ratio += &format!(
+                "; learning, eval cell {}",
+                ratio_cell(cell, &r.first_95_learning_cell_vs_scratch_per_seed)
             );
         }
         s += &format!(
@@ -541,6 +560,7 @@ mod tests {
             other_arm: figures,
             first_95,
             first_95_learning: first_95,
+            first_95_learning_cell: None,
             min_after_95: None,
             min_after_95_learning: None,
             min_after_95_escape: None,
@@ -606,13 +626,24 @@ mod tests {
             run("panda_from_ur5e", 1, true, Some(30_000.0)),
         ];
         runs[2].first_95_learning = Some(20_000.0);
+        runs[2].first_95_learning_cell = Some(10_000.0);
+        runs[3].first_95_learning_cell = Some(21_000.0);
         let spreads = spreads(&runs);
         assert_eq!(spreads[1].first_95_vs_scratch_per_seed, [0.0625, 0.5]);
         assert_eq!(spreads[1].first_95_learning_vs_scratch_per_seed, [0.5, 0.5]);
+        assert_eq!(
+            spreads[1].first_95_learning_cell_vs_scratch_per_seed,
+            [0.25, 0.35]
+        );
+        assert!(
+            spreads[0]
+                .first_95_learning_cell_vs_scratch_per_seed
+                .is_empty()
+        );
         let md = markdown(&runs, &spreads, 100);
         assert!(md.contains("| 2500 (learning 20000) |"), "{md}");
         assert!(
-            md.contains("| 0.28 (0.06, 0.50); learning 0.50 (0.50, 0.50) |"),
+            md.contains("| 0.28 (0.06, 0.50); learning 0.50 (0.50, 0.50); learning, eval cell 0.30 (0.25, 0.35) |"),
             "{md}"
         );
         // Where the two counts agree, one figure.

@@ -250,7 +250,12 @@ impl TrainingCurve {
 
     /// The step of the first evaluation after `step` with success ≥ `pct`.
     pub fn first_reaching_after(&self, pct: f64, step: f64) -> Option<f64> {
-        (self.eval_success.iter())
+        Self::first_after(&self.eval_success, pct, step)
+    }
+
+    /// The step of the first evaluation of `points` after `step` with success ≥ `pct`.
+    pub fn first_after(points: &[(f64, f64)], pct: f64, step: f64) -> Option<f64> {
+        (points.iter())
             .find(|p| p.0 > step && p.1 >= pct)
             .map(|p| p.0)
     }
