@@ -368,21 +368,7 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
         })
     };
     for r in spreads {
-        let mut ratio = ratio_cell(&r.first_95_vs_scratch, &r.first_95_vs_scratch_per_seed);
-        if r.first_95_learning_vs_scratch_per_seed != r.first_95_vs_scratch_per_seed {
-            let learning = &r.first_95_learning_vs_scratch;
-            ratio += &format!(
-                "; learning {}",
-                ratio_cell(learning, &r.first_95_learning_vs_scratch_per_seed)
-            );
-        }
-        if !r.first_95_learning_cell_vs_scratch_per_seed.is_empty() {
-            let cell = &r.first_95_learning_cell_vs_scratch;
-            ratio += &format!(
-                "; learning, eval cell {}",
-                ratio_cell(cell, &r.first_95_learning_cell_vs_scratch_per_seed)
-            );
-        }
+        let ratio = ratios_cell(r);
         s += &format!(
             "| {} | {} | {} | {} | {} | {} | {} | {} ({}/{}) | {} | {} |\n",
             r.name,
@@ -444,6 +430,27 @@ fn lowest_cells(
         cell += &format!("; eval cell {c:.0} %");
     }
     cell
+}
+
+/// A fine-tuning recipe's first 95 % over scratch: from step 0, once its actor learns (where
+/// that differs), and once its actor learns in the evaluation cell (where logged).
+fn ratios_cell(r: &RecipeSpread) -> String {
+    let mut ratio = ratio_cell(&r.first_95_vs_scratch, &r.first_95_vs_scratch_per_seed);
+    if r.first_95_learning_vs_scratch_per_seed != r.first_95_vs_scratch_per_seed {
+        let learning = &r.first_95_learning_vs_scratch;
+        ratio += &format!(
+            "; learning {}",
+            ratio_cell(learning, &r.first_95_learning_vs_scratch_per_seed)
+        );
+    }
+    if !r.first_95_learning_cell_vs_scratch_per_seed.is_empty() {
+        let cell = &r.first_95_learning_cell_vs_scratch;
+        ratio += &format!(
+            "; learning, eval cell {}",
+            ratio_cell(cell, &r.first_95_learning_cell_vs_scratch_per_seed)
+        );
+    }
+    ratio
 }
 
 /// The median ratio and the per-seed ones, `0.53 (0.25, 0.80)`.
