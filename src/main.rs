@@ -16,8 +16,8 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
     // A reader that stops early (`pegrl eval | head -3`) ends the process as it does other Unix
-    // tools, by SIGPIPE, instead of a panic in `println!`. Every file pegrl writes is written
-    // whole and renamed into place, so no write is left half done.
+    // tools, by SIGPIPE, instead of a panic in `println!`. A training ended so resumes as after
+    // any kill (tests/crash.rs kills runs at random moments).
     // SAFETY: at the start of main, before any thread exists; SIG_DFL is a valid disposition.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
