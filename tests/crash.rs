@@ -477,8 +477,7 @@ fn a_stopped_fine_tune_prints_a_resume_command_that_runs() {
 #[test]
 fn a_closed_stdout_ends_the_process_quietly() {
     use std::os::unix::process::ExitStatusExt;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pegrl"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
+    let mut child = pegrl()
         .args(["eval", "--policy", "straight", "--episodes", "1"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
