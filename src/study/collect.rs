@@ -58,26 +58,28 @@ pub struct RunResult {
     pub last: AgentFigures,
     /// The selected agent on the other arm, zero-shot.
     pub other_arm: AgentFigures,
-    /// First periodic evaluation at ≥ 95 % success (env step).
+    /// First periodic evaluation at ≥ 95 % success (env step), in the judged cell
+    /// ([`TrainingCurve::judged`]), as every figure of the training below unless named.
     pub first_95: Option<f64>,
     /// First periodic evaluation at ≥ 95 % once the actor learns, i.e. after the critic-only
     /// phase of a fine-tuning (`critic_only_until`); `first_95` for a run without one. An
     /// agent that transfers zero-shot reaches 95 % before its actor has taken a step: this is
     /// when fine-tuning has (re)learned the skill.
     pub first_95_learning: Option<f64>,
-    /// `first_95_learning` in the evaluation cell (logs that have "eval_cell" rows).
-    pub first_95_learning_cell: Option<f64>,
+    /// `first_95_learning` in the training task's nominal cell, when the run trains on another
+    /// task than the judged one (logs that have "eval_cell" rows).
+    pub first_95_learning_training_cell: Option<f64>,
     /// Lowest periodic evaluation after `first_95`, %.
     pub min_after_95: Option<f64>,
     /// Lowest periodic evaluation after `first_95_learning`, %: a fine-tune's drop when its
     /// actor starts is left out here and counted in `min_after_95`.
     pub min_after_95_learning: Option<f64>,
     /// Lowest periodic evaluation with the stall escape after `first_95`, % (logs that have
-    /// "eval_escape" rows).
+    /// "eval_escape" rows; those run in the training task's nominal cell).
     pub min_after_95_escape: Option<f64>,
-    /// Lowest periodic evaluation in the evaluation cell after `first_95`, % (logs that have
-    /// "eval_cell" rows: runs that train in another cell).
-    pub min_after_95_cell: Option<f64>,
+    /// Lowest periodic evaluation in the training task's nominal cell after `first_95`, % (logs
+    /// that have "eval_cell" rows: runs that train on another task than the judged one).
+    pub min_after_95_training_cell: Option<f64>,
     /// The run started from another agent (its recipe has an `init`).
     pub fine_tuned: bool,
     #[serde(skip)]
@@ -152,13 +154,13 @@ pub fn evaluate_run(
     let first_95_learning = curve.first_reaching_after(95.0, critic_only_until as f64);
     let lowest =
         |points: &[(f64, f64)]| first_95.and_then(|from| TrainingCurve::lowest_after(points, from));
-    let min_after_95 = lowest(&curve.eval_success);
+    let min_after_95 = lowest(curve.judged());
     let min_after_95_escape = lowest(&curve.escape_success);
-    let min_after_95_cell = lowest(&curve.cell_success);
+    let min_after_95_training_cell = curve.in_training_cell().and_then(lowest);
     let min_after_95_learning =
-        first_95_learning.and_then(|from| TrainingCurve::lowest_after(&curve.eval_success, from));
-    let first_95_learning_cell =
-        TrainingCurve::first_after(&curve.cell_success, 95.0, critic_only_until as f64);
+        first_95_learning.and_then(|from| TrainingCurve::lowest_after(curve.judged(), from));
+    let first_95_learning_training_cell = (curve.in_training_cell())
+        .and_then(|points| TrainingCurve::first_after(points, 95.0, critic_only_until as f64));
     Ok(RunResult {
         name: name.to_string(),
         seed,
@@ -169,11 +171,11 @@ pub fn evaluate_run(
         other_arm: AgentFigures::of(&other),
         first_95,
         first_95_learning,
-        first_95_learning_cell,
+        first_95_learning_training_cell,
         min_after_95,
         min_after_95_learning,
         min_after_95_escape,
-        min_after_95_cell,
+        min_after_95_training_cell,
         fine_tuned,
         curve,
         out: out.to_path_buf(),
@@ -235,8 +237,8 @@ pub struct RecipeSpread {
     pub min_after_95_learning: Option<f64>,
     /// The same with the stall escape, over the seeds whose logs have it.
     pub min_after_95_escape: Option<f64>,
-    /// The same in the evaluation cell, over the seeds whose logs have it.
-    pub min_after_95_cell: Option<f64>,
+    /// The same in the training task's nominal cell, over the seeds whose logs have it.
+    pub min_after_95_training_cell: Option<f64>,
     /// For a fine-tuning recipe: per seed, its first 95 % over that of the run from scratch on
     /// the same arm and seed (the seeds where both reached it), in seed order, and their spread.
     pub first_95_vs_scratch_per_seed: Vec<f64>,
@@ -244,9 +246,10 @@ pub struct RecipeSpread {
     /// The same with the fine-tuning's first 95 % once its actor learns (`first_95_learning`).
     pub first_95_learning_vs_scratch_per_seed: Vec<f64>,
     pub first_95_learning_vs_scratch: Option<Spread>,
-    /// The same with that first 95 % in the evaluation cell (`first_95_learning_cell`).
-    pub first_95_learning_cell_vs_scratch_per_seed: Vec<f64>,
-    pub first_95_learning_cell_vs_scratch: Option<Spread>,
+    /// The same with that first 95 % in the training task's nominal cell
+    /// (`first_95_learning_training_cell`).
+    pub first_95_learning_training_cell_vs_scratch_per_seed: Vec<f64>,
+    pub first_95_learning_training_cell_vs_scratch: Option<Spread>,
 }
 
 /// A fine-tuning run's `first` 95 % over the first 95 % of the run from scratch on its arm
@@ -286,7 +289,7 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
             };
             let from_start = ratios(|r| r.first_95);
             let learning = ratios(|r| r.first_95_learning);
-            let learning_cell = ratios(|r| r.first_95_learning_cell);
+            let learning_cell = ratios(|r| r.first_95_learning_training_cell);
             RecipeSpread {
                 name: name.to_string(),
                 seeds: mine.len(),
@@ -304,15 +307,15 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 min_after_95_escape: (mine.iter())
                     .filter_map(|r| r.min_after_95_escape)
                     .reduce(f64::min),
-                min_after_95_cell: (mine.iter())
-                    .filter_map(|r| r.min_after_95_cell)
+                min_after_95_training_cell: (mine.iter())
+                    .filter_map(|r| r.min_after_95_training_cell)
                     .reduce(f64::min),
                 first_95_vs_scratch: Spread::of(&from_start),
                 first_95_vs_scratch_per_seed: from_start,
                 first_95_learning_vs_scratch: Spread::of(&learning),
                 first_95_learning_vs_scratch_per_seed: learning,
-                first_95_learning_cell_vs_scratch: Spread::of(&learning_cell),
-                first_95_learning_cell_vs_scratch_per_seed: learning_cell,
+                first_95_learning_training_cell_vs_scratch: Spread::of(&learning_cell),
+                first_95_learning_training_cell_vs_scratch_per_seed: learning_cell,
             }
         })
         .collect()
@@ -345,7 +348,7 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
                 r.min_after_95,
                 r.min_after_95_escape,
                 r.min_after_95_learning,
-                r.min_after_95_cell,
+                r.min_after_95_training_cell,
             ),
         );
     }
@@ -353,10 +356,13 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
           the latest first 95 %). For a fine-tuning recipe, its first 95 % over the run from \
           scratch on the same arm and seed: median (per seed); \"learning\" counts a fine-tuning's \
           first 95 % after its critic-only phase, when its own actor has learned the skill.";
-    if runs.iter().any(|r| r.min_after_95_cell.is_some()) {
-        s += " \"eval cell\": the lowest on the same starts in the evaluation cell \
-              (`configs/task.toml`), for runs that train in another cell; \"learning, eval \
-              cell\": a fine-tuning's first 95 % after its critic-only phase there.";
+    s += " Periodic evaluations are those in the evaluation cell (`configs/task.toml`), where \
+          the log has them.";
+    if runs.iter().any(|r| r.min_after_95_training_cell.is_some()) {
+        s += " \"training cell\": the lowest on the same starts in the nominal cell of the \
+              run's training task, for runs that train on another task (the stall escape's \
+              evaluations run there); \"learning, training cell\": a fine-tuning's first 95 % \
+              after its critic-only phase there.";
     }
     s += "\n\n\
           | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % | first 95 % vs scratch |\n\
@@ -385,7 +391,7 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
                 r.min_after_95,
                 r.min_after_95_escape,
                 r.min_after_95_learning,
-                r.min_after_95_cell,
+                r.min_after_95_training_cell,
             ),
             ratio,
         );
@@ -413,27 +419,29 @@ fn lowest_cell(mean: Option<f64>, escape: Option<f64>) -> String {
     }
 }
 
-/// [`lowest_cell`], and the lowest after the first 95 % once the actor learns beside it when
-/// that differs (a fine-tune's drop when its actor starts), and the lowest in the evaluation
-/// cell when the run trains in another: `10 % (escape 10 %); learning 96 %; eval cell 98 %`.
+/// The lowest judged evaluation after the first 95 %, the lowest after the first 95 % once
+/// the actor learns beside it when that differs (a fine-tune's drop when its actor starts),
+/// and the lowest in the training task's nominal cell when the run trains on another task;
+/// the stall escape's beside the cell its evaluations ran in:
+/// `100 %; learning 98 %; training cell 10 % (escape 12 %)`.
 fn lowest_cells(
     mean: Option<f64>,
     escape: Option<f64>,
     learning: Option<f64>,
-    in_eval_cell: Option<f64>,
+    in_training_cell: Option<f64>,
 ) -> String {
-    let mut cell = lowest_cell(mean, escape);
+    let mut cell = lowest_cell(mean, escape.filter(|_| in_training_cell.is_none()));
     if let Some(l) = learning.filter(|&l| Some(l) != mean) {
         cell += &format!("; learning {l:.0} %");
     }
-    if let Some(c) = in_eval_cell {
-        cell += &format!("; eval cell {c:.0} %");
+    if let Some(c) = in_training_cell {
+        cell += &format!("; training cell {}", lowest_cell(Some(c), escape));
     }
     cell
 }
 
 /// A fine-tuning recipe's first 95 % over scratch: from step 0, once its actor learns (where
-/// that differs), and once its actor learns in the evaluation cell (where logged).
+/// that differs), and once its actor learns in the training task's nominal cell (where logged).
 fn ratios_cell(r: &RecipeSpread) -> String {
     let mut ratio = ratio_cell(&r.first_95_vs_scratch, &r.first_95_vs_scratch_per_seed);
     if r.first_95_learning_vs_scratch_per_seed != r.first_95_vs_scratch_per_seed {
@@ -443,11 +451,14 @@ fn ratios_cell(r: &RecipeSpread) -> String {
             ratio_cell(learning, &r.first_95_learning_vs_scratch_per_seed)
         );
     }
-    if !r.first_95_learning_cell_vs_scratch_per_seed.is_empty() {
-        let cell = &r.first_95_learning_cell_vs_scratch;
+    if !r
+        .first_95_learning_training_cell_vs_scratch_per_seed
+        .is_empty()
+    {
+        let cell = &r.first_95_learning_training_cell_vs_scratch;
         ratio += &format!(
-            "; learning, eval cell {}",
-            ratio_cell(cell, &r.first_95_learning_cell_vs_scratch_per_seed)
+            "; learning, training cell {}",
+            ratio_cell(cell, &r.first_95_learning_training_cell_vs_scratch_per_seed)
         );
     }
     ratio
@@ -517,7 +528,7 @@ pub fn robustness_contenders(runs: &[RunResult], acting: Acting) -> Vec<Contende
     contenders
 }
 
-/// Per recipe: (step, mean, min, max) of the periodic evaluations across seeds. Evaluations
+/// Per recipe: (step, mean, min, max) of the judged periodic evaluations across seeds. Evaluations
 /// fall at the first episode end after each interval, so the k-th of every seed are taken
 /// together, at their mean step.
 pub fn bands(runs: &[RunResult]) -> Vec<SeedBand> {
@@ -527,7 +538,7 @@ pub fn bands(runs: &[RunResult]) -> Vec<SeedBand> {
             let curves: Vec<&[(f64, f64)]> = runs
                 .iter()
                 .filter(|x| x.name == r.name)
-                .map(|x| x.curve.eval_success.as_slice())
+                .map(|x| x.curve.judged())
                 .collect();
             let count = curves.iter().map(|c| c.len()).min().unwrap_or(0);
             let points = (0..count)
@@ -567,11 +578,11 @@ mod tests {
             other_arm: figures,
             first_95,
             first_95_learning: first_95,
-            first_95_learning_cell: None,
+            first_95_learning_training_cell: None,
             min_after_95: None,
             min_after_95_learning: None,
             min_after_95_escape: None,
-            min_after_95_cell: None,
+            min_after_95_training_cell: None,
             fine_tuned,
             curve: TrainingCurve::default(),
             out: PathBuf::from(format!("seed{seed}/{name}.mpk")),
@@ -633,24 +644,24 @@ mod tests {
             run("panda_from_ur5e", 1, true, Some(30_000.0)),
         ];
         runs[2].first_95_learning = Some(20_000.0);
-        runs[2].first_95_learning_cell = Some(10_000.0);
-        runs[3].first_95_learning_cell = Some(21_000.0);
+        runs[2].first_95_learning_training_cell = Some(10_000.0);
+        runs[3].first_95_learning_training_cell = Some(21_000.0);
         let spreads = spreads(&runs);
         assert_eq!(spreads[1].first_95_vs_scratch_per_seed, [0.0625, 0.5]);
         assert_eq!(spreads[1].first_95_learning_vs_scratch_per_seed, [0.5, 0.5]);
         assert_eq!(
-            spreads[1].first_95_learning_cell_vs_scratch_per_seed,
+            spreads[1].first_95_learning_training_cell_vs_scratch_per_seed,
             [0.25, 0.35]
         );
         assert!(
             spreads[0]
-                .first_95_learning_cell_vs_scratch_per_seed
+                .first_95_learning_training_cell_vs_scratch_per_seed
                 .is_empty()
         );
         let md = markdown(&runs, &spreads, 100);
         assert!(md.contains("| 2500 (learning 20000) |"), "{md}");
         assert!(
-            md.contains("| 0.28 (0.06, 0.50); learning 0.50 (0.50, 0.50); learning, eval cell 0.30 (0.25, 0.35) |"),
+            md.contains("| 0.28 (0.06, 0.50); learning 0.50 (0.50, 0.50); learning, training cell 0.30 (0.25, 0.35) |"),
             "{md}"
         );
         // Where the two counts agree, one figure.
@@ -663,13 +674,17 @@ mod tests {
     /// A run's curve: its first 95 % after a step skips evaluations up to that step.
     #[test]
     fn first_reaching_after_skips_earlier_evaluations() {
-        let curve = TrainingCurve {
+        let mut curve = TrainingCurve {
             eval_success: vec![(2_500.0, 98.0), (10_000.0, 2.0), (12_500.0, 96.0)],
             ..TrainingCurve::default()
         };
         assert_eq!(curve.first_reaching(95.0), Some(2_500.0));
         assert_eq!(curve.first_reaching_after(95.0, 10_000.0), Some(12_500.0));
         assert_eq!(curve.first_reaching_after(99.0, 0.0), None);
+        // With evaluation-cell rows, those are the ones counted.
+        curve.cell_success = vec![(2_500.0, 90.0), (10_000.0, 99.0), (12_500.0, 100.0)];
+        assert_eq!(curve.first_reaching(95.0), Some(10_000.0));
+        assert_eq!(curve.first_reaching_after(99.5, 0.0), Some(12_500.0));
     }
 
     #[test]
@@ -705,19 +720,25 @@ mod tests {
         assert_eq!(spreads[1].min_after_95_learning, Some(98.0));
         let md = markdown(&runs, &spreads, 100);
         assert_eq!(md.matches("| 10 %; learning 98 % |").count(), 2, "{md}");
-        assert!(!md.contains("eval cell"), "{md}");
-        // A log with evaluation-cell rows adds their lowest, and says what it is.
-        runs[1].min_after_95_cell = Some(80.0);
+        assert!(!md.contains("training cell"), "{md}");
+        // A run that trains on another task adds the lowest in its training task's nominal
+        // cell, and says what it is.
+        runs[1].min_after_95_training_cell = Some(80.0);
         let spreads = super::spreads(&runs);
-        assert_eq!(spreads[1].min_after_95_cell, Some(80.0));
+        assert_eq!(spreads[1].min_after_95_training_cell, Some(80.0));
         let md = markdown(&runs, &spreads, 100);
-        let cell = "| 10 %; learning 98 %; eval cell 80 % |";
+        let cell = "| 10 %; learning 98 %; training cell 80 % |";
         assert_eq!(md.matches(cell).count(), 2, "{md}");
-        assert!(md.contains("\"eval cell\": the lowest"), "{md}");
+        assert!(md.contains("\"training cell\": the lowest"), "{md}");
         assert_eq!(lowest_cells(Some(70.0), None, Some(70.0), None), "70 %");
+        // The stall escape's evaluations run in the training cell: their figure goes there.
         assert_eq!(
-            lowest_cells(Some(10.0), Some(12.0), Some(98.0), Some(80.0)),
-            "10 % (escape 12 %); learning 98 %; eval cell 80 %"
+            lowest_cells(Some(10.0), Some(12.0), Some(98.0), None),
+            "10 % (escape 12 %); learning 98 %"
+        );
+        assert_eq!(
+            lowest_cells(Some(100.0), Some(12.0), Some(98.0), Some(10.0)),
+            "100 %; learning 98 %; training cell 10 % (escape 12 %)"
         );
     }
 

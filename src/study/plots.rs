@@ -176,7 +176,8 @@ pub struct TrainingCurve {
     pub label: String,
     /// (env step, episode return) per finished episode.
     pub returns: Vec<(f64, f64)>,
-    /// (env step, evaluation success %) per periodic evaluation.
+    /// (env step, evaluation success %) per periodic evaluation in the training task's
+    /// nominal cell ("eval" rows).
     pub eval_success: Vec<(f64, f64)>,
     /// (env step, success %) per periodic evaluation with the stall escape ("eval_escape"
     /// rows; empty in logs written before they were added).
@@ -243,14 +244,31 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
 }
 
 impl TrainingCurve {
-    /// The first environment step at which the periodic evaluation reached `pct` % success.
+    /// The periodic evaluations in the cell the agent is judged in (`configs/task.toml`): the
+    /// "eval_cell" rows where the log has them (a run that trains on another task), else the
+    /// "eval" rows (a run that trains in it, or a log written before those rows were added).
+    pub fn judged(&self) -> &[(f64, f64)] {
+        if self.cell_success.is_empty() {
+            &self.eval_success
+        } else {
+            &self.cell_success
+        }
+    }
+
+    /// The periodic evaluations in the training task's nominal cell when that is not the
+    /// judged one (logs with "eval_cell" rows).
+    pub fn in_training_cell(&self) -> Option<&[(f64, f64)]> {
+        (!self.cell_success.is_empty()).then_some(self.eval_success.as_slice())
+    }
+
+    /// The first environment step at which the judged periodic evaluation reached `pct` %.
     pub fn first_reaching(&self, pct: f64) -> Option<f64> {
         self.first_reaching_after(pct, f64::NEG_INFINITY)
     }
 
-    /// The step of the first evaluation after `step` with success ≥ `pct`.
+    /// The step of the first judged evaluation after `step` with success ≥ `pct`.
     pub fn first_reaching_after(&self, pct: f64, step: f64) -> Option<f64> {
-        Self::first_after(&self.eval_success, pct, step)
+        Self::first_after(self.judged(), pct, step)
     }
 
     /// The step of the first evaluation of `points` after `step` with success ≥ `pct`.
@@ -273,6 +291,7 @@ impl TrainingCurve {
         self.returns
             .iter()
             .chain(&self.eval_success)
+            .chain(&self.cell_success)
             .map(|p| p.0)
             .fold(0.0, f64::max)
     }
@@ -358,7 +377,7 @@ pub fn training_curves(path: &Path, curves: &[TrainingCurve]) -> Result<()> {
             let pts = if k == 0 {
                 smooth(&c.returns, 50)
             } else {
-                c.eval_success.clone()
+                c.judged().to_vec()
             };
             if k == 1 {
                 chart
@@ -472,10 +491,13 @@ mod tests {
         let c = read_training_csv(&csv, "x").unwrap();
         assert_eq!(c.returns, vec![(100.0, -3.5), (300.0, 97.0)]);
         assert_eq!(c.eval_success, vec![(200.0, 40.0)]);
+        // The judged evaluations are the evaluation cell's where the log has them.
+        assert_eq!(c.judged(), [(200.0, 70.0)]);
+        assert_eq!(c.in_training_cell(), Some([(200.0, 40.0)].as_slice()));
         assert_eq!(c.escape_success, vec![(200.0, 90.0)]);
         assert_eq!(c.cell_success, vec![(200.0, 70.0)]);
-        assert_eq!(c.first_reaching(30.0), Some(200.0));
-        assert_eq!(c.first_reaching(50.0), None);
+        assert_eq!(c.first_reaching(60.0), Some(200.0));
+        assert_eq!(c.first_reaching(80.0), None);
         assert_eq!(c.last_step(), 300.0);
         let png = dir.join("curves.png");
         training_curves(&png, &[c]).unwrap();

@@ -101,7 +101,8 @@ pub fn write_report(out: &Path, checkpoints: &Path, rows: &[StudyRow]) -> Result
 }
 
 /// Training runs, each with the env step up to which only its critics learned: total steps,
-/// first step at which the periodic evaluation reached 95 % and 99 %, the first 95 % once the
+/// first step at which the periodic evaluation (in the evaluation cell where the log has it:
+/// [`plots::TrainingCurve::judged`]) reached 95 % and 99 %, the first 95 % once the
 /// actor learns (a fine-tune that transfers zero-shot reaches 95 % before), and the last
 /// evaluation.
 pub fn training_table(curves: &[(plots::TrainingCurve, u64)]) -> String {
@@ -118,7 +119,7 @@ pub fn training_table(curves: &[(plots::TrainingCurve, u64)]) -> String {
             at(95.0),
             at(99.0),
             reached(c.first_reaching_after(95.0, *actor_from as f64)),
-            c.eval_success
+            c.judged()
                 .last()
                 .map_or("–".into(), |p| format!("{:.0}", p.1)),
             c.steps_per_s.map_or("–".into(), |v| format!("{v:.0}")),

@@ -265,7 +265,7 @@ fn print_status(runs: &[SeedRun], states: &[State], dir: &Path) {
 /// "step 35000, last evaluation 85 %" from the run's log.
 fn progress(run: &SeedRun, dir: &Path) -> String {
     match read_training_csv(&run.out(dir).with_extension("csv"), &run.name) {
-        Ok(c) => match c.eval_success.last() {
+        Ok(c) => match c.judged().last() {
             Some(&(step, pct)) => format!(
                 "step {:.0}, evaluation at {step:.0}: {pct:.0} %",
                 c.last_step()
