@@ -374,8 +374,12 @@ pub fn train_with_demonstrator<'a>(
     cells: JudgingCells<'a>,
 ) -> Result<TrainSummary> {
     check_options(env, config, opts)?;
-    for cell in [&cells.eval, &cells.validation].into_iter().flatten() {
-        check_eval_cell(env, &**cell, opts)?;
+    if let Some(cell) = &cells.eval {
+        check_judging_cell(env, &**cell, "evaluation cell")?;
+        check_eval_starts(&**cell, opts)?;
+    }
+    if let Some(cell) = &cells.validation {
+        check_judging_cell(env, &**cell, "validation cell")?;
     }
     let files = match &opts.out {
         Some(out) => Some(RunFiles::new(out, opts.log.clone())?),
@@ -453,22 +457,23 @@ pub fn in_eval_cell(e: Error) -> Error {
     Error::Invalid(format!("evaluation cell: {e}"))
 }
 
-/// The evaluation cell must take the training environment's observations and actions, and
-/// have the evaluation's starts.
-fn check_eval_cell(
-    env: &dyn Environment,
-    cell: &dyn Environment,
-    opts: &TrainOptions,
-) -> Result<()> {
+/// A cell the agent is judged in (named `what` in the error) must take the training
+/// environment's observations and actions.
+fn check_judging_cell(env: &dyn Environment, cell: &dyn Environment, what: &str) -> Result<()> {
     let (train, judged) = (
         (env.observation_size(), env.action_size()),
         (cell.observation_size(), cell.action_size()),
     );
     if train != judged {
         return Err(Error::Invalid(format!(
-            "the evaluation cell's (observations, actions) {judged:?} differ from the training environment's {train:?}"
+            "the {what}'s (observations, actions) {judged:?} differ from the training environment's {train:?}"
         )));
     }
+    Ok(())
+}
+
+/// The periodic evaluations in the evaluation cell run its first `eval_episodes` fixed starts.
+fn check_eval_starts(cell: &dyn Environment, opts: &TrainOptions) -> Result<()> {
     if opts.eval_episodes > cell.eval_starts() {
         return Err(Error::Invalid(format!(
             "eval_episodes {} must be in 1..={} (the evaluation cell's fixed starts)",
