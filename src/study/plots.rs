@@ -437,6 +437,9 @@ pub fn seed_bands(path: &Path, bands: &[SeedBand]) -> Result<()> {
         .map_err(|e| plot_error(path, e))?;
     for (i, SeedBand { label, points }) in bands.iter().enumerate() {
         let colour = CURVE_COLOURS[i % CURVE_COLOURS.len()];
+        // Each line narrower than the ones under it, so recipes at the same success (say 100 %)
+        // stay visible side by side.
+        let width = u32::try_from(2 * (bands.len() - i)).unwrap_or(2);
         let outline: Vec<(f64, f64)> = points
             .iter()
             .map(|p| (p.0, p.3))
@@ -451,7 +454,7 @@ pub fn seed_bands(path: &Path, bands: &[SeedBand]) -> Result<()> {
         chart
             .draw_series(LineSeries::new(
                 points.iter().map(|p| (p.0, p.1)),
-                colour.stroke_width(2),
+                colour.stroke_width(width),
             ))
             .map_err(|e| plot_error(path, e))?
             .label(label.clone())
