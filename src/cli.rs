@@ -202,7 +202,8 @@ pub struct PolicyArgs {
     #[arg(long)]
     pub task: Option<PathBuf>,
     /// With a model: act on the policy's own sample while the episode makes no progress
-    /// (0.5 mm closer to the goal within 20 steps), else on tanh(mean).
+    /// (0.5 mm closer to the goal, or in contact 1 mm across, within 20 steps), else on
+    /// tanh(mean).
     #[arg(long)]
     pub stall_escape: bool,
 }

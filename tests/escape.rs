@@ -1,7 +1,9 @@
-//! The stall escape (`pegrl eval --stall-escape`) on a committed agent whose deterministic
-//! policy times out circling above the hole on fixed start 13 (fine-tune seed 2 of
-//! `checkpoints/seeds-disk`): with the escape the same agent inserts there, and on starts where
-//! it makes steady progress the escape never acts, so the episodes are step for step the same.
+//! The stall escape (`pegrl eval --stall-escape`) on committed agents whose deterministic
+//! policy times out: circling above the hole on fixed start 13 (fine-tune seed 2 of
+//! `checkpoints/seeds-disk`), and bouncing on the face beside the hole on fixed start 0 (the
+//! shipped Panda recipe's seed 2 at 65k steps, `tests/fixtures/panda-bounce-65k.mpk`). With the
+//! escape the same agents insert there, and on starts where they make steady progress the
+//! escape never acts, so the episodes are step for step the same.
 
 use pegrl::config::{RobotProfile, TaskConfig, load_eval_starts, project_root};
 use pegrl::env::Outcome;
@@ -11,14 +13,23 @@ use pegrl::study::escape::StallEscape;
 use pegrl::study::eval::{EvalReport, evaluate};
 use pegrl::study::scenarios::load_agent;
 
-const MODEL: &str = "checkpoints/seeds-disk/seed2/panda_from_ur5e.best.mpk";
+const CIRCLING: &str = "checkpoints/seeds-disk/seed2/panda_from_ur5e.best.mpk";
+/// Its periodic evaluation's cell: the nominal cell of its training task.
+const BOUNCING: (&str, &str) = (
+    "tests/fixtures/panda-bounce-65k.mpk",
+    "configs/task-randomized-panda-disk.toml",
+);
 
 fn run(start: usize, escape: bool) -> EvalReport {
-    let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+    run_in(CIRCLING, &TaskConfig::default_path(), start, escape)
+}
+
+fn run_in(model: &str, task: &std::path::Path, start: usize, escape: bool) -> EvalReport {
+    let task = TaskConfig::load(task).unwrap();
     let starts = load_eval_starts(&pegrl::config::default_eval_starts_path()).unwrap();
     let profile = RobotProfile::by_name("panda").unwrap();
     let mut env = PegInHoleEnv::new(profile, task.clone(), vec![starts[start]]).unwrap();
-    let mut agent = load_agent(&project_root().join(MODEL)).unwrap();
+    let mut agent = load_agent(&project_root().join(model)).unwrap();
     if escape {
         evaluate(
             &mut env,
@@ -55,4 +66,32 @@ fn the_stall_escape_inserts_where_the_mean_circles_and_changes_nothing_elsewhere
         assert_eq!(plain.lengths, with.lengths, "start {start}");
         assert_eq!(plain.returns, with.returns, "start {start}");
     }
+}
+
+#[test]
+fn the_stall_escape_inserts_where_the_mean_bounces_on_the_face() {
+    let (model, task) = BOUNCING;
+    let task = project_root().join(task);
+    let stalled = run_in(model, &task, 0, false);
+    assert_eq!(
+        stalled.outcomes,
+        vec![Some(Outcome::Timeout)],
+        "start 0 without the escape"
+    );
+    // It rests on the face beside the hole and touches it now and then, at 10 N at most: far
+    // from a collision's 50 N.
+    assert!(stalled.max_peak_force < 15.0, "{}", stalled.max_peak_force);
+    let escaped = run_in(model, &task, 0, true);
+    assert_eq!(
+        escaped.outcomes,
+        vec![Some(Outcome::Success)],
+        "start 0 with the escape"
+    );
+    let (plain, with) = (
+        run_in(model, &task, 1, false),
+        run_in(model, &task, 1, true),
+    );
+    assert_eq!(plain.outcomes, vec![Some(Outcome::Success)], "start 1");
+    assert_eq!(plain.lengths, with.lengths, "start 1");
+    assert_eq!(plain.returns, with.returns, "start 1");
 }
