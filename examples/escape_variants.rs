@@ -45,7 +45,7 @@ impl Policy for Probe {
         let e = goal_error_from_observation(&self.observation, obs);
         let in_contact = force_from_observation(&self.observation, obs).norm() >= CONTACT_N;
         let in_contact = in_contact && !matches!(self.variant, Variant::NoContactCondition);
-        if !self.watch.stuck([e.x, e.y, e.z], in_contact) {
+        if !self.watch.stuck(&e, in_contact) {
             return self.agent.act(obs, true);
         }
         let noise: Vec<f32> = (0..self.agent.action_size())

@@ -15,6 +15,7 @@ use std::borrow::BorrowMut;
 use std::marker::PhantomData;
 
 use burn::tensor::backend::AutodiffBackend;
+use nalgebra::Vector3;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -72,9 +73,9 @@ impl ProgressWatch {
 
     /// Record this step's tip-to-goal vector (m) and whether the peg touches something; true
     /// while the episode is stuck.
-    pub fn stuck(&mut self, error: [f64; 3], in_contact: bool) -> bool {
-        let distance = error.iter().map(|e| e * e).sum::<f64>().sqrt();
-        let across = [error[0], error[1]];
+    pub fn stuck(&mut self, error: &Vector3<f64>, in_contact: bool) -> bool {
+        let distance = error.norm();
+        let across = [error.x, error.y];
         let anchor = *self.anchor.get_or_insert(across);
         let moved = (across[0] - anchor[0]).hypot(across[1] - anchor[1]);
         if distance < self.best - self.progress || (in_contact && moved >= self.search) {
@@ -165,7 +166,7 @@ impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> Policy for StallEscape<B, A>
         let error = goal_error_from_observation(&self.observation, obs);
         let in_contact = force_from_observation(&self.observation, obs).norm() >= CONTACT_N;
         let agent = self.agent.borrow_mut();
-        if !self.watch.stuck([error.x, error.y, error.z], in_contact) {
+        if !self.watch.stuck(&error, in_contact) {
             return agent.act(obs, true);
         }
         let noise: Vec<f32> = (0..agent.action_size())
@@ -180,28 +181,28 @@ mod tests {
     use super::*;
 
     /// A tip `depth` above the goal along z, `across` from it in x.
-    fn at(across: f64, depth: f64) -> [f64; 3] {
-        [across, 0.0, depth]
+    fn at(across: f64, depth: f64) -> Vector3<f64> {
+        Vector3::new(across, 0.0, depth)
     }
 
     #[test]
     fn steady_approach_is_never_stuck() {
         let mut watch = ProgressWatch::new(5e-4, 1e-3, 3);
         // 1 mm closer every step: progress at every step.
-        assert!((0..50).all(|k| !watch.stuck(at(0.0, 0.05 - 1e-3 * f64::from(k)), false)));
+        assert!((0..50).all(|k| !watch.stuck(&at(0.0, 0.05 - 1e-3 * f64::from(k)), false)));
     }
 
     #[test]
     fn a_hover_is_stuck_after_patience_and_progress_clears_it() {
         let mut watch = ProgressWatch::new(5e-4, 1e-3, 3);
-        assert!(!watch.stuck(at(0.0, 0.010), false));
+        assert!(!watch.stuck(&at(0.0, 0.010), false));
         // Three steps within 0.5 mm of the best: stuck at the third.
-        assert!(!watch.stuck(at(0.0, 0.0098), false));
-        assert!(!watch.stuck(at(0.0, 0.0101), false));
-        assert!(watch.stuck(at(0.0, 0.0097), false));
-        assert!(watch.stuck(at(0.0, 0.0099), false));
+        assert!(!watch.stuck(&at(0.0, 0.0098), false));
+        assert!(!watch.stuck(&at(0.0, 0.0101), false));
+        assert!(watch.stuck(&at(0.0, 0.0097), false));
+        assert!(watch.stuck(&at(0.0, 0.0099), false));
         // 1 mm below the best: progress, no longer stuck.
-        assert!(!watch.stuck(at(0.0, 0.009), false));
+        assert!(!watch.stuck(&at(0.0, 0.009), false));
     }
 
     #[test]
@@ -210,24 +211,24 @@ mod tests {
         // A cycle between 5 and 6.5 mm never beats its best by 0.5 mm.
         let cycle = [0.0065, 0.0058, 0.0052, 0.0055, 0.0061];
         let stuck: Vec<bool> = (0..20)
-            .map(|k| watch.stuck(at(0.0, cycle[k % 5]), false))
+            .map(|k| watch.stuck(&at(0.0, cycle[k % 5]), false))
             .collect();
         assert!(stuck[..4].iter().all(|s| !s), "{stuck:?}");
         assert!(stuck[8..].iter().all(|s| *s), "{stuck:?}");
         watch.reset();
-        assert!(!watch.stuck(at(0.0, 0.006), false));
+        assert!(!watch.stuck(&at(0.0, 0.006), false));
     }
 
     #[test]
     fn a_search_across_the_face_is_never_stuck() {
         let mut watch = ProgressWatch::new(5e-4, 1e-3, 5);
-        assert!(!watch.stuck(at(0.0, 0.020), false));
+        assert!(!watch.stuck(&at(0.0, 0.020), false));
         // On the face, 20 mm above the goal, sliding 0.4 mm a step away from it (1 mm across
         // every third step), for as long as it takes; the last step, 19.2 mm across, is progress.
-        assert!((0..=48).all(|k| !watch.stuck(at(4e-4 * f64::from(k), 0.020), true)));
+        assert!((0..=48).all(|k| !watch.stuck(&at(4e-4 * f64::from(k), 0.020), true)));
         // Lifted off and hovering: stuck after the patience.
         let lifted: Vec<bool> = (0..6)
-            .map(|_| watch.stuck(at(0.02, 0.027), false))
+            .map(|_| watch.stuck(&at(0.02, 0.027), false))
             .collect();
         assert_eq!(lifted, [false, false, false, false, true, true]);
     }
@@ -244,7 +245,7 @@ mod tests {
         let stuck: Vec<bool> = (0..9)
             .map(|k| {
                 let (x, z, contact) = bounce[k % 3];
-                watch.stuck(at(x, z), contact)
+                watch.stuck(&at(x, z), contact)
             })
             .collect();
         assert_eq!(stuck[..3], [false, false, false], "{stuck:?}");
