@@ -175,9 +175,28 @@ fn default_recipe_help() -> String {
     )
 }
 
+/// How a learned agent acts (`--acting`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ActingArg {
+    /// tanh(mean), and a sample of the agent's own policy while the episode makes no progress
+    /// (0.5 mm closer to the goal, or in contact 1 mm across, within 20 steps).
+    Escape,
+    /// tanh(mean) throughout.
+    Mean,
+}
+
+impl From<ActingArg> for Acting {
+    fn from(a: ActingArg) -> Self {
+        match a {
+            ActingArg::Escape => Acting::StallEscape,
+            ActingArg::Mean => Acting::Mean,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum PolicyKind {
-    /// The SAC checkpoint given by --model (deterministic: tanh of the mean).
+    /// The SAC checkpoint given by --model (acting as --acting says).
     Model,
     /// The scripted spiral search (the baseline).
     Scripted,
@@ -201,11 +220,9 @@ pub struct PolicyArgs {
     /// Task configuration (TOML) [default: configs/task.toml].
     #[arg(long)]
     pub task: Option<PathBuf>,
-    /// With a model: act on the policy's own sample while the episode makes no progress
-    /// (0.5 mm closer to the goal, or in contact 1 mm across, within 20 steps), else on
-    /// tanh(mean).
-    #[arg(long)]
-    pub stall_escape: bool,
+    /// How a --policy model acts [default: escape].
+    #[arg(long, value_enum)]
+    pub acting: Option<ActingArg>,
 }
 
 impl PolicyArgs {
@@ -217,15 +234,22 @@ impl PolicyArgs {
         })
     }
 
+    /// How the model acts (the stall escape unless --acting says otherwise).
+    fn model_acting(&self) -> Acting {
+        self.acting.map(Acting::from).unwrap_or_default()
+    }
+
     fn describe(&self) -> String {
         match self.policy {
-            PolicyKind::Model if self.stall_escape => {
-                format!(
-                    "model {} with the stall escape",
-                    self.model_path().display()
-                )
-            }
-            PolicyKind::Model => format!("model {}", self.model_path().display()),
+            PolicyKind::Model => match self.model_acting() {
+                Acting::StallEscape => {
+                    format!(
+                        "model {} with the stall escape",
+                        self.model_path().display()
+                    )
+                }
+                Acting::Mean => format!("model {} on tanh(mean)", self.model_path().display()),
+            },
             PolicyKind::Scripted => "scripted spiral search".into(),
             PolicyKind::Straight => "straight descent".into(),
             PolicyKind::Moment => "moment-guided search".into(),
@@ -236,21 +260,21 @@ impl PolicyArgs {
     fn build(&self) -> Result<(PegInHoleEnv, Box<dyn Policy>)> {
         RobotProfile::by_name(&self.robot)?;
         let task = task_config(&self.task)?;
-        if self.stall_escape && self.policy != PolicyKind::Model {
-            bail!("--stall-escape applies to --policy model only");
+        if self.acting.is_some() && self.policy != PolicyKind::Model {
+            bail!("--acting applies to --policy model only");
         }
         let env = PegInHoleEnv::by_name(&self.robot, task.clone())?;
-        let policy: Box<dyn Policy> = match self.policy {
-            PolicyKind::Model if self.stall_escape => Box::new(StallEscape::<Backend, _>::new(
+        let policy: Box<dyn Policy> = match (self.policy, self.model_acting()) {
+            (PolicyKind::Model, Acting::StallEscape) => Box::new(StallEscape::<Backend, _>::new(
                 scenarios::load_agent(&self.model_path())?,
                 task.observation.clone(),
             )),
-            PolicyKind::Model => Box::new(DeterministicAgent(scenarios::load_agent(
-                &self.model_path(),
-            )?)),
-            PolicyKind::Scripted => Box::new(ScriptedPolicy::spiral(&task)),
-            PolicyKind::Moment => Box::new(ScriptedPolicy::new(&task, ScriptParams::moment())),
-            PolicyKind::Straight => Box::new(ScriptedPolicy::straight(&task)),
+            (PolicyKind::Model, Acting::Mean) => Box::new(DeterministicAgent(
+                scenarios::load_agent(&self.model_path())?,
+            )),
+            (PolicyKind::Scripted, _) => Box::new(ScriptedPolicy::spiral(&task)),
+            (PolicyKind::Moment, _) => Box::new(ScriptedPolicy::new(&task, ScriptParams::moment())),
+            (PolicyKind::Straight, _) => Box::new(ScriptedPolicy::straight(&task)),
         };
         Ok((env, policy))
     }
@@ -332,9 +356,9 @@ pub struct StudyArgs {
     /// With --robustness: the variants [default: configs/robustness.toml].
     #[arg(long)]
     pub variants: Option<PathBuf>,
-    /// The agents act with the stall escape (see `pegrl eval --help`).
-    #[arg(long)]
-    pub stall_escape: bool,
+    /// How the agents act (see `pegrl eval --help`).
+    #[arg(long, value_enum, default_value_t = ActingArg::Escape)]
+    pub acting: ActingArg,
     /// With --train: learner threads of every run, as `pegrl train --threads` (2 for one run
     /// alone on two cores; --jobs × --threads must not exceed the cores).
     #[arg(long, default_value_t = 1)]
@@ -365,9 +389,9 @@ pub struct RobustnessArgs {
     /// Worker threads (one evaluation each; 2 = both cores).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
-    /// The agents act with the stall escape (see `pegrl eval --help`); labels end "+ escape".
-    #[arg(long)]
-    pub stall_escape: bool,
+    /// How the agents act (see `pegrl eval --help`); on tanh(mean) their labels end "(mean)".
+    #[arg(long, value_enum, default_value_t = ActingArg::Escape)]
+    pub acting: ActingArg,
 }
 
 #[derive(Debug, Args)]
@@ -708,7 +732,7 @@ fn run_robustness(a: &RobustnessArgs) -> Result<()> {
     if a.threads == 0 || a.threads > 64 {
         bail!("--threads {} must be in 1..=64", a.threads);
     }
-    let acting = Acting::from_flag(a.stall_escape);
+    let acting = Acting::from(a.acting);
     let contenders: Vec<_> = robustness::contenders(&a.checkpoints, &a.agents)?
         .into_iter()
         .map(|c| c.acting(acting))
@@ -829,7 +853,7 @@ fn run_study(a: StudyArgs) -> Result<()> {
         out: a.out.unwrap_or_else(|| PathBuf::from("results")),
         episodes: a.episodes,
         task: a.task,
-        acting: Acting::from_flag(a.stall_escape),
+        acting: Acting::from(a.acting),
     };
     with_learner_threads(a.threads, || scenarios::run_study(&options))??;
     Ok(())
@@ -915,7 +939,7 @@ fn collect_seeds(dir: &Path, a: &StudyArgs) -> Result<()> {
     } else {
         None
     };
-    let acting = Acting::from_flag(a.stall_escape);
+    let acting = Acting::from(a.acting);
     let runs = collect::collect(dir, &out, &task, a.episodes, acting)?;
     println!(
         "{} runs of {}: report in {}",

@@ -425,8 +425,12 @@ fn handwritten(dir: &Path) -> Vec<Case> {
             "unexpected argument '-3' found",
         ),
         case(
-            &["eval", "--policy", "moment", "--stall-escape"],
-            "--stall-escape applies to --policy model only",
+            &["eval", "--policy", "moment", "--acting", "mean"],
+            "--acting applies to --policy model only",
+        ),
+        case(
+            &["eval", "--acting", "sample"],
+            "invalid value 'sample' for '--acting <ACTING>'",
         ),
         case(&["bench", "--train-steps", "0"], "--train-steps 0"),
         case(

@@ -1,4 +1,4 @@
-//! The stall escape (`pegrl eval --stall-escape`) on committed agents whose deterministic
+//! The stall escape (how `pegrl eval` agents act by default) on committed agents whose deterministic
 //! policy times out: circling above the hole on fixed start 13 (fine-tune seed 2 of
 //! `checkpoints/seeds-disk`), and bouncing on the face beside the hole on fixed start 0 (the
 //! shipped Panda recipe's seed 2 at 65k steps, `tests/fixtures/panda-bounce-65k.mpk`). With the

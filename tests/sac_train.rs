@@ -508,8 +508,9 @@ fn validation_runs_its_own_number_of_starts() {
     assert_eq!(weights(&out), weights(&other));
 }
 
-/// The evaluations with the stall escape (`eval_escape` rows) leave the training alone: the
-/// escape draws from its own noise stream, so a peg-in-hole run ends on the same weights.
+/// The evaluations with the stall escape leave the training alone: the escape draws from its
+/// own noise stream, so a peg-in-hole run ends on the same weights. A run that trains in the
+/// cell it is judged in logs them as "eval_cell_escape" rows.
 #[test]
 fn evaluating_with_the_stall_escape_changes_no_learning() {
     let dir = tmp_dir("eval-escape");
@@ -535,8 +536,9 @@ fn evaluating_with_the_stall_escape_changes_no_learning() {
     };
     let (plain_csv, plain_actor, plain_critic) = run("plain", false);
     let (escaped_csv, escaped_actor, escaped_critic) = run("escaped", true);
-    assert!(!plain_csv.contains("eval_escape,"), "{plain_csv}");
-    assert!(escaped_csv.contains("\neval_escape,"), "{escaped_csv}");
+    assert!(!plain_csv.contains("escape,"), "{plain_csv}");
+    assert!(escaped_csv.contains("\neval_cell_escape,"), "{escaped_csv}");
+    assert!(!escaped_csv.contains("\neval_escape,"), "{escaped_csv}");
     assert_eq!((plain_actor, plain_critic), (escaped_actor, escaped_critic));
 }
 

@@ -1,5 +1,5 @@
 //! The shipped checkpoints are real policies: on the first ten fixed evaluation starts of its
-//! arm (deterministic policy, the same starts as `pegrl eval`) each inserts the peg at least as
+//! arm (acting as `pegrl eval` does, on the same starts) each inserts the peg at least as
 //! often as the 100-start figure of docs/results.md implies, allowing one start of slack for
 //! floating-point differences between machines. Each also beats the scripted spiral search
 //! on mean steps over the same starts.
@@ -14,7 +14,7 @@ const STARTS: usize = 10;
 fn check(robot: &str, model: &str, min_successes: usize) -> (f64, f64) {
     let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
     let path = project_root().join("checkpoints").join(model);
-    let learned = evaluate_model(robot, &path, STARTS, &task, Acting::Mean).unwrap();
+    let learned = evaluate_model(robot, &path, STARTS, &task, Acting::default()).unwrap();
     let script = evaluate_script(robot, ScriptParams::spiral(), STARTS, &task).unwrap();
     eprintln!(
         "{model} on {robot}: {}/{STARTS} in {:.1} steps (scripted search {}/{STARTS} in {:.1})",
@@ -62,7 +62,8 @@ fn shipped_agents_press_no_harder_than_the_scripted_search() {
         ("panda", scenarios::FINETUNED_MODEL),
     ] {
         let path = project_root().join("checkpoints").join(model);
-        let learned = evaluate_model(robot, &path, GENTLE_STARTS, &task, Acting::Mean).unwrap();
+        let learned =
+            evaluate_model(robot, &path, GENTLE_STARTS, &task, Acting::default()).unwrap();
         let script = evaluate_script(robot, ScriptParams::spiral(), GENTLE_STARTS, &task).unwrap();
         eprintln!(
             "{model} on {robot}: mean peak {:.1} N (scripted search {:.1} N)",

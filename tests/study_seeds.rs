@@ -104,20 +104,24 @@ fn seeds_train_as_processes_and_collect_reports_every_run() {
         serde_json::from_str(&std::fs::read_to_string(out.join("seeds.json")).unwrap()).unwrap();
     assert_eq!(json["runs"].as_array().unwrap().len(), 4);
 
-    // Every periodic evaluation is also logged with the stall escape, at the same step.
+    // Every periodic evaluation is also logged with the stall escape, at the same step, in
+    // the judged cell ("eval_cell_escape") and, for a run trained elsewhere, in its training
+    // cell ("eval_escape").
     let log = runs.join("seed3/arm.csv");
     let text = std::fs::read_to_string(&log).unwrap();
     let steps_of = |kind: &str| steps_of_rows(&text, kind);
     assert!(!steps_of("eval").is_empty(), "{text}");
-    assert_eq!(steps_of("eval"), steps_of("eval_escape"), "{text}");
+    assert_eq!(steps_of("eval"), steps_of("eval_cell_escape"), "{text}");
     assert!(
-        steps_of("eval_cell").is_empty(),
+        steps_of("eval_cell").is_empty() && steps_of("eval_escape").is_empty(),
         "it trains in the evaluation cell: {text}"
     );
     let tuned = std::fs::read_to_string(runs.join("seed3/tuned.csv")).unwrap();
     let tuned_steps = |kind: &str| steps_of_rows(&tuned, kind);
     assert!(!tuned_steps("eval").is_empty(), "{tuned}");
-    assert_eq!(tuned_steps("eval"), tuned_steps("eval_cell"), "{tuned}");
+    for kind in ["eval_cell", "eval_cell_escape", "eval_escape"] {
+        assert_eq!(tuned_steps("eval"), tuned_steps(kind), "{kind}: {tuned}");
+    }
 
     // A rerun resumes every finished run to no steps: the logs keep their length.
     let before = std::fs::read_to_string(&log).unwrap().lines().count();

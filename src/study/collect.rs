@@ -74,12 +74,17 @@ pub struct RunResult {
     /// Lowest periodic evaluation after `first_95_learning`, %: a fine-tune's drop when its
     /// actor starts is left out here and counted in `min_after_95`.
     pub min_after_95_learning: Option<f64>,
-    /// Lowest periodic evaluation with the stall escape after `first_95`, % (logs that have
-    /// "eval_escape" rows; those run in the training task's nominal cell).
-    pub min_after_95_escape: Option<f64>,
+    /// How the agent acts in the judged periodic evaluations: with the stall escape when
+    /// every collected log has its rows, else on `tanh(mean)`.
+    pub judged_acting: Acting,
+    /// Lowest periodic evaluation after `first_95` of the agent acting the other way, % (where
+    /// the log has those rows).
+    pub min_after_95_beside: Option<f64>,
     /// Lowest periodic evaluation in the training task's nominal cell after `first_95`, % (logs
-    /// that have "eval_cell" rows: runs that train on another task than the judged one).
+    /// that have "eval_cell" rows: runs that train on another task than the judged one), and
+    /// the same acting the other way.
     pub min_after_95_training_cell: Option<f64>,
+    pub min_after_95_training_cell_beside: Option<f64>,
     /// The run started from another agent (its recipe has an `init`).
     pub fine_tuned: bool,
     #[serde(skip)]
@@ -139,6 +144,7 @@ pub fn evaluate_run(
     task: &TaskConfig,
     episodes: usize,
     acting: Acting,
+    judging: Acting,
 ) -> Result<RunResult> {
     let meta = read_meta(out)?;
     let robot = meta.env_name.clone();
@@ -149,14 +155,18 @@ pub fn evaluate_run(
     let selected = evaluate_model(&robot, &best, episodes, task, acting)?;
     let last = evaluate_model(&robot, out, episodes, task, acting)?;
     let other = evaluate_model(other_arm(&robot), &best, episodes, task, acting)?;
-    let curve = read_training_csv(&out.with_extension("csv"), name)?;
+    let mut curve = read_training_csv(&out.with_extension("csv"), name)?;
+    curve.acting = judging;
+    let judged_acting = curve.judged_acting();
     let first_95 = curve.first_reaching(95.0);
     let first_95_learning = curve.first_reaching_after(95.0, critic_only_until as f64);
     let lowest =
         |points: &[(f64, f64)]| first_95.and_then(|from| TrainingCurve::lowest_after(points, from));
     let min_after_95 = lowest(curve.judged());
-    let min_after_95_escape = lowest(&curve.escape_success);
+    let min_after_95_beside = curve.in_judged_cell(judged_acting.other()).and_then(lowest);
     let min_after_95_training_cell = curve.in_training_cell().and_then(lowest);
+    let min_after_95_training_cell_beside =
+        (curve.in_training_cell_acting(judged_acting.other())).and_then(lowest);
     let min_after_95_learning =
         first_95_learning.and_then(|from| TrainingCurve::lowest_after(curve.judged(), from));
     let first_95_learning_training_cell = (curve.in_training_cell())
@@ -174,8 +184,10 @@ pub fn evaluate_run(
         first_95_learning_training_cell,
         min_after_95,
         min_after_95_learning,
-        min_after_95_escape,
+        judged_acting,
+        min_after_95_beside,
         min_after_95_training_cell,
+        min_after_95_training_cell_beside,
         fine_tuned,
         curve,
         out: out.to_path_buf(),
@@ -235,10 +247,12 @@ pub struct RecipeSpread {
     pub min_after_95: Option<f64>,
     /// The same after each seed's first 95 % once its actor learns.
     pub min_after_95_learning: Option<f64>,
-    /// The same with the stall escape, over the seeds whose logs have it.
-    pub min_after_95_escape: Option<f64>,
-    /// The same in the training task's nominal cell, over the seeds whose logs have it.
+    /// The same acting the other way, over the seeds whose logs have it.
+    pub min_after_95_beside: Option<f64>,
+    /// The same in the training task's nominal cell, over the seeds whose logs have it, and
+    /// acting the other way.
     pub min_after_95_training_cell: Option<f64>,
+    pub min_after_95_training_cell_beside: Option<f64>,
     /// For a fine-tuning recipe: per seed, its first 95 % over that of the run from scratch on
     /// the same arm and seed (the seeds where both reached it), in seed order, and their spread.
     pub first_95_vs_scratch_per_seed: Vec<f64>,
@@ -277,6 +291,9 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
         .into_iter()
         .map(|name| {
             let mine: Vec<&RunResult> = runs.iter().filter(|r| r.name == name).collect();
+            let lowest = |f: fn(&RunResult) -> Option<f64>| {
+                mine.iter().filter_map(|r| f(r)).reduce(f64::min)
+            };
             let of = |f: &dyn Fn(&RunResult) -> f64| {
                 Spread::of(&mine.iter().map(|r| f(r)).collect::<Vec<_>>())
             };
@@ -300,16 +317,11 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
                 other_arm_success: of(&|r| r.other_arm.success_pct),
                 first_95: Spread::of(&first),
                 seeds_reaching_95: first.len(),
-                min_after_95: mine.iter().filter_map(|r| r.min_after_95).reduce(f64::min),
-                min_after_95_learning: (mine.iter())
-                    .filter_map(|r| r.min_after_95_learning)
-                    .reduce(f64::min),
-                min_after_95_escape: (mine.iter())
-                    .filter_map(|r| r.min_after_95_escape)
-                    .reduce(f64::min),
-                min_after_95_training_cell: (mine.iter())
-                    .filter_map(|r| r.min_after_95_training_cell)
-                    .reduce(f64::min),
+                min_after_95: lowest(|r| r.min_after_95),
+                min_after_95_learning: lowest(|r| r.min_after_95_learning),
+                min_after_95_beside: lowest(|r| r.min_after_95_beside),
+                min_after_95_training_cell: lowest(|r| r.min_after_95_training_cell),
+                min_after_95_training_cell_beside: lowest(|r| r.min_after_95_training_cell_beside),
                 first_95_vs_scratch: Spread::of(&from_start),
                 first_95_vs_scratch_per_seed: from_start,
                 first_95_learning_vs_scratch: Spread::of(&learning),
@@ -323,6 +335,8 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
 
 /// The whole report: per-run rows, then the spread per recipe.
 pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -> String {
+    let judged = runs.first().map_or(Acting::Mean, |r| r.judged_acting);
+    let beside = judged.other().label();
     let mut s = format!(
         "# Seeds\n\nEvery run's agent kept by validation (selected) and its last agent, each on \
          {episodes} fixed starts of its arm; the selected one also on the other arm (zero-shot). \
@@ -345,25 +359,17 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             r.other_arm.success_pct,
             first_95_cell(r),
             lowest_cells(
-                r.min_after_95,
-                r.min_after_95_escape,
+                [r.min_after_95, r.min_after_95_beside],
                 r.min_after_95_learning,
-                r.min_after_95_training_cell,
+                [
+                    r.min_after_95_training_cell,
+                    r.min_after_95_training_cell_beside
+                ],
+                beside,
             ),
         );
     }
-    s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
-          the latest first 95 %). For a fine-tuning recipe, its first 95 % over the run from \
-          scratch on the same arm and seed: median (per seed); \"learning\" counts a fine-tuning's \
-          first 95 % after its critic-only phase, when its own actor has learned the skill.";
-    s += " Periodic evaluations are those in the evaluation cell (`configs/task.toml`), where \
-          the log has them.";
-    if runs.iter().any(|r| r.min_after_95_training_cell.is_some()) {
-        s += " \"training cell\": the lowest on the same starts in the nominal cell of the \
-              run's training task, for runs that train on another task (the stall escape's \
-              evaluations run there); \"learning, training cell\": a fine-tuning's first 95 % \
-              after its critic-only phase there.";
-    }
+    s += &spread_notes(runs, judged);
     s += "\n\n\
           | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % | first 95 % vs scratch |\n\
           |---|---|---|---|---|---|---|---|---|---|\n";
@@ -388,10 +394,13 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
             r.seeds_reaching_95,
             r.seeds,
             lowest_cells(
-                r.min_after_95,
-                r.min_after_95_escape,
+                [r.min_after_95, r.min_after_95_beside],
                 r.min_after_95_learning,
-                r.min_after_95_training_cell,
+                [
+                    r.min_after_95_training_cell,
+                    r.min_after_95_training_cell_beside
+                ],
+                beside,
             ),
             ratio,
         );
@@ -409,11 +418,34 @@ fn first_95_cell(r: &RunResult) -> String {
     }
 }
 
-/// The lowest evaluation after the first 95 %, `0 %`, with the stall escape's beside it when
-/// the log has one: `0 % (escape 96 %)`.
-fn lowest_cell(mean: Option<f64>, escape: Option<f64>) -> String {
-    match (mean, escape) {
-        (Some(m), Some(e)) => format!("{m:.0} % (escape {e:.0} %)"),
+/// What the spread table's columns mean, and how the periodic evaluations were judged.
+fn spread_notes(runs: &[RunResult], judged: Acting) -> String {
+    let mut s = String::new();
+    s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
+          the latest first 95 %). For a fine-tuning recipe, its first 95 % over the run from \
+          scratch on the same arm and seed: median (per seed); \"learning\" counts a fine-tuning's \
+          first 95 % after its critic-only phase, when its own actor has learned the skill.";
+    s += " Periodic evaluations are those in the evaluation cell (`configs/task.toml`), where \
+          the log has them, ";
+    s += match judged {
+        Acting::StallEscape => "of the agent acting with the stall escape (beside: on tanh(mean)).",
+        Acting::Mean => {
+            "of the agent acting on tanh(mean) (beside, where logged: with the stall escape)."
+        }
+    };
+    if runs.iter().any(|r| r.min_after_95_training_cell.is_some()) {
+        s += " \"training cell\": the lowest on the same starts in the nominal cell of the \
+              run's training task, for runs that train on another task; \"learning, training \
+              cell\": a fine-tuning's first 95 % after its critic-only phase there.";
+    }
+    s
+}
+
+/// The lowest evaluation after the first 95 %, `98 %`, with the one acting the other way
+/// beside it when the log has one: `98 % (mean 70 %)`.
+fn lowest_cell([judged, other]: [Option<f64>; 2], beside: &str) -> String {
+    match (judged, other) {
+        (Some(m), Some(e)) => format!("{m:.0} % ({beside} {e:.0} %)"),
         (Some(m), None) => format!("{m:.0} %"),
         (None, _) => "–".into(),
     }
@@ -422,20 +454,20 @@ fn lowest_cell(mean: Option<f64>, escape: Option<f64>) -> String {
 /// The lowest judged evaluation after the first 95 %, the lowest after the first 95 % once
 /// the actor learns beside it when that differs (a fine-tune's drop when its actor starts),
 /// and the lowest in the training task's nominal cell when the run trains on another task;
-/// the stall escape's beside the cell its evaluations ran in:
-/// `100 %; learning 98 %; training cell 10 % (escape 12 %)`.
+/// each cell's with the other acting (`beside`) next to it:
+/// `100 % (mean 96 %); learning 98 %; training cell 10 % (mean 12 %)`.
 fn lowest_cells(
-    mean: Option<f64>,
-    escape: Option<f64>,
+    judged: [Option<f64>; 2],
     learning: Option<f64>,
-    in_training_cell: Option<f64>,
+    in_training_cell: [Option<f64>; 2],
+    beside: &str,
 ) -> String {
-    let mut cell = lowest_cell(mean, escape.filter(|_| in_training_cell.is_none()));
-    if let Some(l) = learning.filter(|&l| Some(l) != mean) {
+    let mut cell = lowest_cell(judged, beside);
+    if let Some(l) = learning.filter(|&l| Some(l) != judged[0]) {
         cell += &format!("; learning {l:.0} %");
     }
-    if let Some(c) = in_training_cell {
-        cell += &format!("; training cell {}", lowest_cell(Some(c), escape));
+    if in_training_cell[0].is_some() {
+        cell += &format!("; training cell {}", lowest_cell(in_training_cell, beside));
     }
     cell
 }
@@ -472,6 +504,19 @@ fn ratio_cell(spread: &Option<Spread>, per_seed: &[f64]) -> String {
     })
 }
 
+/// How the report judges the runs' periodic evaluations: as the agents act, if every log has
+/// those evaluations in its judged cell, else all on `tanh(mean)` (one way for every run).
+fn judging(runs: &[(String, u64, PathBuf)], acting: Acting) -> Result<Acting> {
+    for (name, _, out) in runs {
+        let mut curve = read_training_csv(&out.with_extension("csv"), name)?;
+        curve.acting = acting;
+        if curve.judged_acting() != acting {
+            return Ok(Acting::Mean);
+        }
+    }
+    Ok(acting)
+}
+
 /// Evaluate every run under `dir` and write `seeds.{md,json,png}` into `out`.
 pub fn collect(
     dir: &Path,
@@ -480,10 +525,14 @@ pub fn collect(
     episodes: usize,
     acting: Acting,
 ) -> Result<Vec<RunResult>> {
+    let found = find_runs(dir)?;
+    let judging = judging(&found, acting)?;
     let mut runs = Vec::new();
-    for (name, seed, path) in find_runs(dir)? {
+    for (name, seed, path) in found {
         eprintln!("{name} seed {seed}: evaluating {}", path.display());
-        runs.push(evaluate_run(&name, seed, &path, task, episodes, acting)?);
+        runs.push(evaluate_run(
+            &name, seed, &path, task, episodes, acting, judging,
+        )?);
     }
     let spreads = spreads(&runs);
     std::fs::create_dir_all(out).map_err(Error::io_at(out))?;
@@ -517,7 +566,7 @@ pub fn robustness_contenders(runs: &[RunResult], acting: Acting) -> Vec<Contende
                 robot: run.robot.clone(),
                 model: Some(best_path(&run.out)),
                 script: None,
-                acting: Acting::Mean,
+                acting: Acting::default(),
             }
             .acting(acting),
         );
@@ -581,8 +630,10 @@ mod tests {
             first_95_learning_training_cell: None,
             min_after_95: None,
             min_after_95_learning: None,
-            min_after_95_escape: None,
+            judged_acting: Acting::Mean,
+            min_after_95_beside: None,
             min_after_95_training_cell: None,
+            min_after_95_training_cell_beside: None,
             fine_tuned,
             curve: TrainingCurve::default(),
             out: PathBuf::from(format!("seed{seed}/{name}.mpk")),
@@ -689,9 +740,16 @@ mod tests {
 
     #[test]
     fn the_lowest_evaluation_shows_the_escape_beside_it_when_logged() {
-        assert_eq!(lowest_cell(Some(0.0), Some(96.0)), "0 % (escape 96 %)");
-        assert_eq!(lowest_cell(Some(74.0), None), "74 %");
-        assert_eq!(lowest_cell(None, Some(96.0)), "–");
+        assert_eq!(
+            lowest_cell([Some(0.0), Some(96.0)], "escape"),
+            "0 % (escape 96 %)"
+        );
+        assert_eq!(
+            lowest_cell([Some(98.0), Some(70.0)], "mean"),
+            "98 % (mean 70 %)"
+        );
+        assert_eq!(lowest_cell([Some(74.0), None], "escape"), "74 %");
+        assert_eq!(lowest_cell([None, Some(96.0)], "escape"), "–");
     }
 
     /// A fine-tune at 98 % zero-shot, 10 % when its actor starts, 96 % after: both lowest
@@ -730,15 +788,50 @@ mod tests {
         let cell = "| 10 %; learning 98 %; training cell 80 % |";
         assert_eq!(md.matches(cell).count(), 2, "{md}");
         assert!(md.contains("\"training cell\": the lowest"), "{md}");
-        assert_eq!(lowest_cells(Some(70.0), None, Some(70.0), None), "70 %");
-        // The stall escape's evaluations run in the training cell: their figure goes there.
+        let none = [None, None];
         assert_eq!(
-            lowest_cells(Some(10.0), Some(12.0), Some(98.0), None),
+            lowest_cells([Some(70.0), None], Some(70.0), none, "escape"),
+            "70 %"
+        );
+        // Each cell's figure has the other acting's beside it.
+        assert_eq!(
+            lowest_cells([Some(10.0), Some(12.0)], Some(98.0), none, "escape"),
             "10 % (escape 12 %); learning 98 %"
         );
         assert_eq!(
-            lowest_cells(Some(100.0), Some(12.0), Some(98.0), Some(10.0)),
-            "100 %; learning 98 %; training cell 10 % (escape 12 %)"
+            lowest_cells(
+                [Some(100.0), Some(96.0)],
+                Some(98.0),
+                [Some(10.0), Some(12.0)],
+                "mean"
+            ),
+            "100 % (mean 96 %); learning 98 %; training cell 10 % (mean 12 %)"
+        );
+    }
+
+    /// Runs judged with the stall escape show its lowest evaluation first, the mean's beside
+    /// it, per run and per recipe, and the report says how they were judged.
+    #[test]
+    fn runs_judged_with_the_escape_show_the_mean_beside() {
+        let mut runs = vec![
+            run("arm", 0, false, Some(60_000.0)),
+            run("arm", 1, false, Some(65_000.0)),
+        ];
+        for (r, (escape, mean)) in runs.iter_mut().zip([(98.0, 70.0), (92.0, 94.0)]) {
+            r.judged_acting = Acting::StallEscape;
+            (r.min_after_95, r.min_after_95_beside) = (Some(escape), Some(mean));
+            r.min_after_95_learning = Some(escape);
+        }
+        let spreads = super::spreads(&runs);
+        assert_eq!(spreads[0].min_after_95, Some(92.0));
+        assert_eq!(spreads[0].min_after_95_beside, Some(70.0));
+        let md = markdown(&runs, &spreads, 100);
+        assert!(md.contains("| 98 % (mean 70 %) |"), "{md}");
+        assert!(md.contains("| 92 % (mean 94 %) |"), "{md}");
+        assert!(md.contains("| 92 % (mean 70 %) |"), "{md}");
+        assert!(
+            md.contains("acting with the stall escape (beside: on tanh(mean))"),
+            "{md}"
         );
     }
 

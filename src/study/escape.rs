@@ -1,4 +1,4 @@
-//! A stall escape for deployment (`--stall-escape`): the deterministic policy `tanh(mean)`
+//! The stall escape, how agents act unless `--acting mean` says otherwise: `tanh(mean)`
 //! while the episode makes progress, and a sample of the agent's own stochastic policy while it
 //! makes none. Progress is the distance to the given goal shrinking, or, with the peg on
 //! something, the tip moving along it: a search on the face moves away from the given goal on
@@ -111,17 +111,27 @@ pub struct StallEscape<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Acting {
-    #[default]
     Mean,
+    /// How agents act unless told otherwise: the stall escape changes nothing while the mean
+    /// makes progress, and takes the agents out of the stalls their means fall into.
+    #[default]
     StallEscape,
 }
 
 impl Acting {
-    pub fn from_flag(stall_escape: bool) -> Self {
-        if stall_escape {
-            Self::StallEscape
-        } else {
-            Self::Mean
+    /// The other way of acting.
+    pub fn other(self) -> Self {
+        match self {
+            Self::Mean => Self::StallEscape,
+            Self::StallEscape => Self::Mean,
+        }
+    }
+
+    /// "mean" or "escape", as reports name it.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Mean => "mean",
+            Self::StallEscape => "escape",
         }
     }
 

@@ -12,6 +12,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
 
 use crate::error::{Error, Result};
+use crate::study::escape::Acting;
 
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -179,12 +180,19 @@ pub struct TrainingCurve {
     /// (env step, evaluation success %) per periodic evaluation in the training task's
     /// nominal cell ("eval" rows).
     pub eval_success: Vec<(f64, f64)>,
-    /// (env step, success %) per periodic evaluation with the stall escape ("eval_escape"
-    /// rows; empty in logs written before they were added).
+    /// (env step, success %) per periodic evaluation with the stall escape in the training
+    /// task's nominal cell, for a run judged in another ("eval_escape" rows; those written
+    /// before 2026-12-25 use the escape's earlier rule, and appear in logs of any run).
     pub escape_success: Vec<(f64, f64)>,
     /// (env step, success %) per periodic evaluation in the evaluation cell ("eval_cell" rows;
     /// empty for a run that trains in it, and in logs written before they were added).
     pub cell_success: Vec<(f64, f64)>,
+    /// (env step, success %) per periodic evaluation with the stall escape in the judged cell
+    /// ("eval_cell_escape" rows; empty in logs written before they were added).
+    pub cell_escape_success: Vec<(f64, f64)>,
+    /// How the agent is judged acting: the judged evaluations are that acting's where the log
+    /// has them ([`TrainingCurve::judged_acting`]).
+    pub acting: Acting,
     /// Training speed (env steps/s, averaged over the run segment) at the last evaluation.
     pub steps_per_s: Option<f64>,
 }
@@ -237,6 +245,11 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
                     curve.cell_success.push((s, e));
                 }
             }
+            (Some("eval_cell_escape"), Some(s)) => {
+                if let Some(e) = num(eval) {
+                    curve.cell_escape_success.push((s, e));
+                }
+            }
             _ => {}
         }
     }
@@ -244,21 +257,50 @@ pub fn read_training_csv(path: &Path, label: &str) -> Result<TrainingCurve> {
 }
 
 impl TrainingCurve {
-    /// The periodic evaluations in the cell the agent is judged in (`configs/task.toml`): the
-    /// "eval_cell" rows where the log has them (a run that trains on another task), else the
-    /// "eval" rows (a run that trains in it, or a log written before those rows were added).
-    pub fn judged(&self) -> &[(f64, f64)] {
-        if self.cell_success.is_empty() {
-            &self.eval_success
-        } else {
-            &self.cell_success
+    /// The periodic evaluations of an agent acting so in the cell it is judged in
+    /// (`configs/task.toml`), if the log has them. Acting on `tanh(mean)`: the "eval_cell" rows
+    /// where the log has them (a run that trains on another task), else the "eval" rows (a run
+    /// that trains in it, or a log written before those rows were added). With the stall
+    /// escape: the "eval_cell_escape" rows.
+    pub fn in_judged_cell(&self, acting: Acting) -> Option<&[(f64, f64)]> {
+        let rows = match acting {
+            Acting::Mean if self.cell_success.is_empty() => &self.eval_success,
+            Acting::Mean => &self.cell_success,
+            Acting::StallEscape => &self.cell_escape_success,
+        };
+        (acting == Acting::Mean || !rows.is_empty()).then_some(rows.as_slice())
+    }
+
+    /// The same in the training task's nominal cell, when that is not the judged one (logs
+    /// with "eval_cell" rows).
+    pub fn in_training_cell_acting(&self, acting: Acting) -> Option<&[(f64, f64)]> {
+        let rows = match acting {
+            Acting::Mean => &self.eval_success,
+            Acting::StallEscape => &self.escape_success,
+        };
+        (!self.cell_success.is_empty() && !rows.is_empty()).then_some(rows.as_slice())
+    }
+
+    /// The acting the judged evaluations are of: `self.acting` if the log has its rows in the
+    /// judged cell, else `tanh(mean)`.
+    pub fn judged_acting(&self) -> Acting {
+        match self.in_judged_cell(self.acting) {
+            Some(_) => self.acting,
+            None => Acting::Mean,
         }
     }
 
+    /// The periodic evaluations the agent is judged by: in the judged cell, acting as
+    /// [`TrainingCurve::judged_acting`].
+    pub fn judged(&self) -> &[(f64, f64)] {
+        self.in_judged_cell(self.judged_acting())
+            .unwrap_or_default()
+    }
+
     /// The periodic evaluations in the training task's nominal cell when that is not the
-    /// judged one (logs with "eval_cell" rows).
+    /// judged one, acting as the judged ones.
     pub fn in_training_cell(&self) -> Option<&[(f64, f64)]> {
-        (!self.cell_success.is_empty()).then_some(self.eval_success.as_slice())
+        self.in_training_cell_acting(self.judged_acting())
     }
 
     /// The first environment step at which the judged periodic evaluation reached `pct` %.
@@ -292,6 +334,7 @@ impl TrainingCurve {
             .iter()
             .chain(&self.eval_success)
             .chain(&self.cell_success)
+            .chain(&self.cell_escape_success)
             .map(|p| p.0)
             .fold(0.0, f64::max)
     }
@@ -488,20 +531,39 @@ mod tests {
         let csv = dir.join("log.csv");
         std::fs::write(
             &csv,
-            "kind,step,episode,episode_return,eval_success_pct\nepisode,100,1,-3.5,\neval,200,,,40\neval_cell,200,,,70\neval_escape,200,,,90\nepisode,300,2,97.0,\n",
+            "kind,step,episode,episode_return,eval_success_pct\nepisode,100,1,-3.5,\neval,200,,,40\neval_cell,200,,,70\neval_cell_escape,200,,,80\neval_escape,200,,,90\nepisode,300,2,97.0,\n",
         )
         .unwrap();
-        let c = read_training_csv(&csv, "x").unwrap();
+        let mut c = read_training_csv(&csv, "x").unwrap();
         assert_eq!(c.returns, vec![(100.0, -3.5), (300.0, 97.0)]);
         assert_eq!(c.eval_success, vec![(200.0, 40.0)]);
-        // The judged evaluations are the evaluation cell's where the log has them.
-        assert_eq!(c.judged(), [(200.0, 70.0)]);
-        assert_eq!(c.in_training_cell(), Some([(200.0, 40.0)].as_slice()));
         assert_eq!(c.escape_success, vec![(200.0, 90.0)]);
         assert_eq!(c.cell_success, vec![(200.0, 70.0)]);
+        assert_eq!(c.cell_escape_success, vec![(200.0, 80.0)]);
+        // The judged evaluations are the evaluation cell's where the log has them, acting as
+        // the curve is judged; the training cell's beside them act the same.
+        c.acting = Acting::StallEscape;
+        assert_eq!(c.judged(), [(200.0, 80.0)]);
+        assert_eq!(c.in_training_cell(), Some([(200.0, 90.0)].as_slice()));
+        c.acting = Acting::Mean;
+        assert_eq!(c.judged(), [(200.0, 70.0)]);
+        assert_eq!(c.in_training_cell(), Some([(200.0, 40.0)].as_slice()));
         assert_eq!(c.first_reaching(60.0), Some(200.0));
         assert_eq!(c.first_reaching(80.0), None);
         assert_eq!(c.last_step(), 300.0);
+        // A log from before the escape's judged rows: its "eval_escape" rows (the earlier rule)
+        // are never judged, the mean is.
+        let old = dir.join("old.csv");
+        std::fs::write(
+            &old,
+            "kind,step,episode,episode_return,eval_success_pct\neval,200,,,40\neval_escape,200,,,90\n",
+        )
+        .unwrap();
+        let mut before = read_training_csv(&old, "old").unwrap();
+        before.acting = Acting::StallEscape;
+        assert_eq!(before.judged_acting(), Acting::Mean);
+        assert_eq!(before.judged(), [(200.0, 40.0)]);
+        assert_eq!(before.in_training_cell(), None);
         let png = dir.join("curves.png");
         training_curves(&png, &[c]).unwrap();
         assert!(std::fs::metadata(&png).unwrap().len() > 1000);

@@ -156,12 +156,12 @@ pub struct Contender {
 }
 
 impl Contender {
-    /// The same contender acting so if it is a model; with the stall escape its label ends
-    /// "+ escape".
+    /// The same contender acting so if it is a model; on `tanh(mean)` its label ends
+    /// "(mean)".
     pub fn acting(mut self, acting: Acting) -> Self {
         if self.model.is_some() {
-            if acting == Acting::StallEscape && self.acting != acting {
-                self.label.push_str(" + escape");
+            if acting == Acting::Mean && self.acting != acting {
+                self.label.push_str(" (mean)");
             }
             self.acting = acting;
         }
@@ -180,7 +180,7 @@ pub fn searches(robot: &str, arm: &str) -> [Contender; 2] {
         robot: robot.into(),
         model: None,
         script: Some(params),
-        acting: Acting::Mean,
+        acting: Acting::default(),
     })
 }
 
@@ -202,7 +202,7 @@ pub fn contenders(checkpoints: &Path, agents: &[String]) -> Result<Vec<Contender
         robot: robot.into(),
         model: Some(checkpoints.join(file)),
         script: None,
-        acting: Acting::Mean,
+        acting: Acting::default(),
     };
     let mut out = Vec::new();
     if wanted("ur5e") {

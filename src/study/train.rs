@@ -69,7 +69,9 @@ pub struct TrainOptions {
     pub eval_episodes: usize,
     /// Peg-in-hole runs only (the escape reads the goal error and the force from the
     /// observation): its scales, to also evaluate the deterministic policy with the stall
-    /// escape ([`crate::study::escape`]) on the same starts ("eval_escape" rows). Its noise
+    /// escape ([`crate::study::escape`]) on the same starts: "eval_cell_escape" rows in the
+    /// judged cell (the evaluation cell, or the training one for a run that trains in it),
+    /// "eval_escape" rows in the training task's nominal cell when that is another. Its noise
     /// is its own, so the run learns the same either way.
     pub eval_escape: Option<ObservationConfig>,
     /// Checkpoint every this many steps (0: only at the end).
@@ -1122,7 +1124,8 @@ impl<'a> Run<'a> {
             }
         }
         if let Some(observation) = opts.eval_escape.clone() {
-            let escaped = self.logged_eval("eval_escape", step, sps, |agent| {
+            let kind = self.training_cell_escape_kind();
+            let escaped = self.logged_eval(kind, step, sps, |agent| {
                 evaluate(
                     &mut env,
                     &mut StallEscape::new(agent, observation),
@@ -1136,20 +1139,44 @@ impl<'a> Run<'a> {
         self.validate_and_keep_best(&mut env, step, sps)
     }
 
-    /// The deterministic policy in the evaluation cell, logged as an "eval_cell" row; `Some(())`
-    /// also for a run without a cell, `None` when a stop signal came during it.
+    /// The row kind of the stall escape's evaluations in the training task's nominal cell:
+    /// "eval_escape" when the run has an evaluation cell of its own, else "eval_cell_escape"
+    /// (the training cell is then the judged one, so the escape's judged rows always carry that
+    /// kind; "eval_escape" rows written before 2026-12-25 use the escape's earlier rule).
+    fn training_cell_escape_kind(&self) -> &'static str {
+        if self.cells.eval.is_some() {
+            "eval_escape"
+        } else {
+            "eval_cell_escape"
+        }
+    }
+
+    /// The deterministic policy in the evaluation cell, logged as an "eval_cell" row, and with
+    /// `opts.eval_escape` the stall escape there too ("eval_cell_escape" rows); `Some(())` also
+    /// for a run without a cell, `None` when a stop signal came during them.
     fn logged_cell_eval(&mut self, step: u64, sps: f64) -> Result<Option<()>> {
         let Some(cell) = self.cells.eval.take() else {
             return Ok(Some(()));
         };
         let (episodes, stop) = (self.opts.eval_episodes, self.opts.stop.clone());
-        let report = self.logged_eval("eval_cell", step, sps, |agent| {
+        let escape = self.opts.eval_escape.clone();
+        let mut report = self.logged_eval("eval_cell", step, sps, |agent| {
             let mut env = StopBetweenEpisodes {
                 env: &mut *cell,
                 stop: stop.as_deref(),
             };
             evaluate(&mut env, &mut Deterministic(agent), episodes).map_err(in_eval_cell)
         });
+        if let (Ok(Some(_)), Some(observation)) = (&report, escape) {
+            report = self.logged_eval("eval_cell_escape", step, sps, |agent| {
+                let mut env = StopBetweenEpisodes {
+                    env: &mut *cell,
+                    stop: stop.as_deref(),
+                };
+                let mut policy = StallEscape::new(agent, observation);
+                evaluate(&mut env, &mut policy, episodes).map_err(in_eval_cell)
+            });
+        }
         self.cells.eval = Some(cell);
         Ok(report?.map(|_| ()))
     }
@@ -1162,14 +1189,15 @@ impl<'a> Run<'a> {
         };
         let mut policy = Deterministic(&mut self.agent);
         let report = evaluate(cell, &mut policy, self.opts.eval_episodes).map_err(in_eval_cell)?;
-        log_eval(
-            self.log.as_mut(),
-            "eval_cell",
-            step,
-            self.episodes,
-            &report,
-            sps,
-        )
+        let log = self.log.as_mut();
+        log_eval(log, "eval_cell", step, self.episodes, &report, sps)?;
+        let Some(observation) = self.opts.eval_escape.clone() else {
+            return Ok(());
+        };
+        let mut policy = StallEscape::new(&mut self.agent, observation);
+        let report = evaluate(cell, &mut policy, self.opts.eval_episodes).map_err(in_eval_cell)?;
+        let log = self.log.as_mut();
+        log_eval(log, "eval_cell_escape", step, self.episodes, &report, sps)
     }
 
     /// Run one evaluation of the agent and log its report as a `kind` row; `None` when a stop
@@ -1325,11 +1353,12 @@ impl<'a> Run<'a> {
             )?;
             self.log_final_cell_eval(end_step, sps)?;
             if let Some(observation) = self.opts.eval_escape.clone() {
+                let kind = self.training_cell_escape_kind();
                 let mut policy = StallEscape::new(&mut self.agent, observation);
                 let escaped = evaluate(env, &mut policy, self.opts.eval_episodes)?;
                 log_eval(
                     self.log.as_mut(),
-                    "eval_escape",
+                    kind,
                     end_step,
                     self.episodes,
                     &escaped,
@@ -1368,9 +1397,16 @@ fn log_ends_at(log: &Path, step: u64) -> bool {
         return false;
     };
     let last = text.lines().rev().find(|l| !l.is_empty()).unwrap_or("");
-    ["eval", "eval_cell", "eval_online", "eval_escape", "valid"]
-        .iter()
-        .any(|kind| last.starts_with(&format!("{kind},{step},")))
+    [
+        "eval",
+        "eval_cell",
+        "eval_cell_escape",
+        "eval_online",
+        "eval_escape",
+        "valid",
+    ]
+    .iter()
+    .any(|kind| last.starts_with(&format!("{kind},{step},")))
 }
 
 impl Drop for Run<'_> {
