@@ -653,6 +653,12 @@ pub fn print_report(title: &str, r: &EvalReport) {
         r.mean_return,
         r.std_return
     );
+    if r.escaped > 0 {
+        println!(
+            "  the stall escape acted in {} of {} episodes",
+            r.escaped, r.episodes
+        );
+    }
 }
 
 fn run_eval(args: &EvalArgs) -> Result<()> {

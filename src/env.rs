@@ -64,4 +64,9 @@ pub trait Policy {
     fn begin_episode(&mut self) {}
     /// The action in [-1, 1]^n for `observation`.
     fn act(&mut self, observation: &[f32]) -> Vec<f32>;
+    /// Whether the last action was a sample of a learned policy rather than its deterministic
+    /// choice (the stall escape acting).
+    fn sampled(&self) -> bool {
+        false
+    }
 }

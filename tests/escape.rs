@@ -9,9 +9,10 @@ use pegrl::config::{RobotProfile, TaskConfig, load_eval_starts, project_root};
 use pegrl::env::Outcome;
 use pegrl::sac::Deterministic;
 use pegrl::sim::PegInHoleEnv;
-use pegrl::study::escape::StallEscape;
+use pegrl::study::escape::{PATIENCE_STEPS, StallEscape};
 use pegrl::study::eval::{EvalReport, evaluate};
 use pegrl::study::scenarios::load_agent;
+use pegrl::study::trace::{to_csv, trace_episode};
 
 const CIRCLING: &str = "checkpoints/seeds-disk/seed2/panda_from_ur5e.best.mpk";
 /// Its periodic evaluation's cell: the nominal cell of its training task.
@@ -56,6 +57,8 @@ fn the_stall_escape_inserts_where_the_mean_circles_and_changes_nothing_elsewhere
         vec![Some(Outcome::Success)],
         "start 13 with the escape"
     );
+    // The report counts the episodes the escape acted in: this one, and none of the mean's.
+    assert_eq!((stalled.escaped, escaped.escaped), (0, 1));
     for start in [0, 1] {
         let (plain, with) = (run(start, false), run(start, true));
         assert_eq!(
@@ -65,6 +68,7 @@ fn the_stall_escape_inserts_where_the_mean_circles_and_changes_nothing_elsewhere
         );
         assert_eq!(plain.lengths, with.lengths, "start {start}");
         assert_eq!(plain.returns, with.returns, "start {start}");
+        assert_eq!(with.escaped, 0, "start {start}");
     }
 }
 
@@ -87,6 +91,7 @@ fn the_stall_escape_inserts_where_the_mean_bounces_on_the_face() {
         vec![Some(Outcome::Success)],
         "start 0 with the escape"
     );
+    assert_eq!(escaped.escaped, 1);
     let (plain, with) = (
         run_in(model, &task, 1, false),
         run_in(model, &task, 1, true),
@@ -94,4 +99,36 @@ fn the_stall_escape_inserts_where_the_mean_bounces_on_the_face() {
     assert_eq!(plain.outcomes, vec![Some(Outcome::Success)], "start 1");
     assert_eq!(plain.lengths, with.lengths, "start 1");
     assert_eq!(plain.returns, with.returns, "start 1");
+}
+
+/// `pegrl trace` marks the steps the escape acts on a sample of the policy: none before it
+/// has waited its patience, some on the circling start, none for the mean alone.
+#[test]
+fn the_trace_marks_the_steps_the_escape_samples() {
+    let task = TaskConfig::load(&TaskConfig::default_path()).unwrap();
+    let trace = |escape: bool| {
+        let mut env = PegInHoleEnv::by_name("panda", task.clone()).unwrap();
+        let mut agent = load_agent(&project_root().join(CIRCLING)).unwrap();
+        if escape {
+            let mut policy = StallEscape::new(&mut agent, task.observation.clone());
+            trace_episode(&mut env, &mut policy, 13).unwrap()
+        } else {
+            trace_episode(&mut env, &mut Deterministic(&mut agent), 13).unwrap()
+        }
+    };
+    let rows = trace(true);
+    let sampled: Vec<usize> = (rows.iter().filter(|r| r.sampled))
+        .map(|r| r.step)
+        .collect();
+    assert!(!sampled.is_empty(), "the escape never acted");
+    assert!(
+        sampled[0] > PATIENCE_STEPS,
+        "it acted at step {}",
+        sampled[0]
+    );
+    let csv = to_csv(&rows);
+    assert!(csv.lines().next().unwrap().ends_with(",outcome,sampled"));
+    let marked = csv.lines().skip(1).filter(|l| l.ends_with(",1")).count();
+    assert_eq!(marked, sampled.len(), "{csv}");
+    assert!(trace(false).iter().all(|r| !r.sampled));
 }

@@ -104,6 +104,8 @@ pub struct StallEscape<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> {
     observation: ObservationConfig,
     watch: ProgressWatch,
     rng: StdRng,
+    /// The last action was a sample.
+    sampled: bool,
     backend: PhantomData<B>,
 }
 
@@ -162,6 +164,7 @@ impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> StallEscape<B, A> {
             observation,
             watch: ProgressWatch::default(),
             rng: StdRng::seed_from_u64(ESCAPE_SEED),
+            sampled: false,
             backend: PhantomData,
         }
     }
@@ -176,13 +179,18 @@ impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> Policy for StallEscape<B, A>
         let error = goal_error_from_observation(&self.observation, obs);
         let in_contact = force_from_observation(&self.observation, obs).norm() >= CONTACT_N;
         let agent = self.agent.borrow_mut();
-        if !self.watch.stuck(&error, in_contact) {
+        self.sampled = self.watch.stuck(&error, in_contact);
+        if !self.sampled {
             return agent.act(obs, true);
         }
         let noise: Vec<f32> = (0..agent.action_size())
             .map(|_| self.rng.sample(StandardNormal))
             .collect();
         agent.act_sampled(obs, &noise)
+    }
+
+    fn sampled(&self) -> bool {
+        self.sampled
     }
 }
 

@@ -43,6 +43,9 @@ pub struct EvalReport {
     pub returns: Vec<f64>,
     pub lengths: Vec<usize>,
     pub outcomes: Vec<Option<Outcome>>,
+    /// Episodes in which the policy acted on a sample at least once (the stall escape).
+    #[serde(default)]
+    pub escaped: usize,
 }
 
 /// Run `policy` from each of the first `episodes` fixed starts of `env`.
@@ -98,8 +101,10 @@ fn evaluate_from(
         let mut obs = reset(env, index)?;
         policy.begin_episode();
         let (mut ret, mut len, mut peak) = (0.0f64, 0usize, 0.0f64);
+        let mut escaped = false;
         let outcome = loop {
             let action = policy.act(&obs);
+            escaped |= policy.sampled();
             let step = env.step(&action);
             ret += step.reward as f64;
             len += 1;
@@ -121,6 +126,7 @@ fn evaluate_from(
             Some(Outcome::Unstable) => r.unstable += 1,
             None => {}
         }
+        r.escaped += usize::from(escaped);
         r.returns.push(ret);
         r.lengths.push(len);
         r.outcomes.push(outcome);

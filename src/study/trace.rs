@@ -39,6 +39,8 @@ pub struct TraceRow {
     pub reward: f32,
     /// Set on the last row.
     pub outcome: Option<Outcome>,
+    /// The action was a sample of the agent's policy (the stall escape acting).
+    pub sampled: bool,
 }
 
 impl TraceRow {
@@ -63,6 +65,7 @@ pub fn run_traced(
     let mut rows = Vec::new();
     loop {
         let action = policy.act(&obs);
+        let sampled = policy.sampled();
         let before = env.tip();
         // The action's target and gains, as the environment maps them (clamped to [-1, 1]).
         let setpoint = (action.len() == crate::sim::controller::ACTION_SIZE)
@@ -81,6 +84,7 @@ pub fn run_traced(
             action,
             reward: step.reward,
             outcome: step.outcome,
+            sampled,
         };
         hook(env, Some(&row))?;
         rows.push(row);
@@ -103,7 +107,7 @@ pub fn trace_episode(
 /// The CSV of `rows`: one line per step, the columns `scripts/trace-summary.awk` reads.
 pub fn to_csv(rows: &[TraceRow]) -> String {
     let mut csv = String::from(
-        "step,tip_x,tip_y,tip_z,goal_x,goal_y,goal_z,fx,fy,fz,tx,ty,tz,target_x,target_y,target_z,tracking_error,a0,a1,a2,a3,a4,a5,a6,a7,a8,reward,outcome\n",
+        "step,tip_x,tip_y,tip_z,goal_x,goal_y,goal_z,fx,fy,fz,tx,ty,tz,target_x,target_y,target_z,tracking_error,a0,a1,a2,a3,a4,a5,a6,a7,a8,reward,outcome,sampled\n",
     );
     for r in rows {
         let (tip, goal, f, t, target) = (r.tip, r.goal, r.force, r.torque, r.target);
@@ -133,9 +137,10 @@ pub fn to_csv(rows: &[TraceRow]) -> String {
         }
         let _ = writeln!(
             csv,
-            ",{:.4},{}",
+            ",{:.4},{},{}",
             r.reward,
-            r.outcome.map_or(String::new(), |o| format!("{o:?}"))
+            r.outcome.map_or(String::new(), |o| format!("{o:?}")),
+            u8::from(r.sampled)
         );
     }
     csv
