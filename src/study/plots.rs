@@ -272,10 +272,12 @@ impl TrainingCurve {
     }
 
     /// The same in the training task's nominal cell, when that is not the judged one (logs
-    /// with "eval_cell" rows).
+    /// with "eval_cell" rows). The escape's "eval_escape" rows count only in a log that also
+    /// has its "eval_cell_escape" rows: without those they were written with its earlier rule.
     pub fn in_training_cell_acting(&self, acting: Acting) -> Option<&[(f64, f64)]> {
         let rows = match acting {
             Acting::Mean => &self.eval_success,
+            Acting::StallEscape if self.cell_escape_success.is_empty() => return None,
             Acting::StallEscape => &self.escape_success,
         };
         (!self.cell_success.is_empty() && !rows.is_empty()).then_some(rows.as_slice())
@@ -551,19 +553,28 @@ mod tests {
         assert_eq!(c.first_reaching(60.0), Some(200.0));
         assert_eq!(c.first_reaching(80.0), None);
         assert_eq!(c.last_step(), 300.0);
-        // A log from before the escape's judged rows: its "eval_escape" rows (the earlier rule)
-        // are never judged, the mean is.
-        let old = dir.join("old.csv");
-        std::fs::write(
-            &old,
-            "kind,step,episode,episode_return,eval_success_pct\neval,200,,,40\neval_escape,200,,,90\n",
-        )
-        .unwrap();
-        let mut before = read_training_csv(&old, "old").unwrap();
-        before.acting = Acting::StallEscape;
-        assert_eq!(before.judged_acting(), Acting::Mean);
-        assert_eq!(before.judged(), [(200.0, 40.0)]);
-        assert_eq!(before.in_training_cell(), None);
+        // Logs from before the escape's judged rows: their "eval_escape" rows (the earlier
+        // rule) are never read, the mean is judged.
+        for (name, rows) in [
+            ("old", "eval,200,,,40\neval_escape,200,,,90\n"),
+            (
+                "cell",
+                "eval,200,,,10\neval_cell,200,,,40\neval_escape,200,,,90\n",
+            ),
+        ] {
+            let old = dir.join(format!("{name}.csv"));
+            let header = "kind,step,episode,episode_return,eval_success_pct\n";
+            std::fs::write(&old, format!("{header}{rows}")).unwrap();
+            let mut before = read_training_csv(&old, "old").unwrap();
+            before.acting = Acting::StallEscape;
+            assert_eq!(before.judged_acting(), Acting::Mean, "{name}");
+            assert_eq!(before.judged(), [(200.0, 40.0)], "{name}");
+            assert_eq!(
+                before.in_training_cell_acting(Acting::StallEscape),
+                None,
+                "{name}"
+            );
+        }
         let png = dir.join("curves.png");
         training_curves(&png, &[c]).unwrap();
         assert!(std::fs::metadata(&png).unwrap().len() > 1000);
