@@ -435,6 +435,12 @@ pub struct ObservationConfig {
     pub force: f64,
     /// Torque scale (N·m).
     pub torque: f64,
+    /// Also observe the fraction of the time limit elapsed (one more input), and end an
+    /// episode at its time limit as a terminal state rather than a truncation: with the time
+    /// in the state, the limit is part of the task (Pardo et al. 2018, "Time limits in
+    /// reinforcement learning"), and a wait can no longer be its own critic target.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub time: bool,
 }
 
 /// Upper bounds of the task's sizes (checked at load; documented in the README).

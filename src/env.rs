@@ -69,4 +69,23 @@ pub trait Policy {
     fn sampled(&self) -> bool {
         false
     }
+    /// The observation length a learned policy takes (`None`: any, as a script's).
+    fn observation_size(&self) -> Option<usize> {
+        None
+    }
+}
+
+/// A learned policy must take the environment's observations: an agent trained with another
+/// observation (`[observation] time`) is refused with one line, not fed the wrong inputs.
+pub fn check_observation_size(
+    policy: &dyn Policy,
+    env: &dyn Environment,
+) -> crate::error::Result<()> {
+    match policy.observation_size() {
+        Some(n) if n != env.observation_size() => Err(crate::error::Error::Invalid(format!(
+            "the agent observes {n} inputs, the task {} (is `[observation] time` the one it trained with?)",
+            env.observation_size()
+        ))),
+        _ => Ok(()),
+    }
 }

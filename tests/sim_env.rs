@@ -530,3 +530,36 @@ fn a_press_pays_its_price_of_force_per_newton_of_its_peak() {
         "paid {paid:.3}, expected {expected:.3}"
     );
 }
+
+/// With `[observation] time` the observation ends with the fraction of the time limit
+/// elapsed, and an episode that reaches the limit ends in a terminal state; without it the
+/// limit is a truncation. The task's text, as checkpoints store it, is unchanged when it is off.
+#[test]
+fn the_observed_time_makes_the_time_limit_terminal() {
+    let end_at_the_limit = |time: bool| {
+        let mut t = task();
+        t.observation.time = time;
+        t.reward.max_steps = 4;
+        let mut e = PegInHoleEnv::by_name("ur5e", t).unwrap();
+        let mut obs = e.reset_eval(0).unwrap();
+        let mut elapsed = vec![obs.last().copied().unwrap()];
+        loop {
+            assert_eq!(obs.len(), e.observation_size());
+            let s = e.step(&[0.0; 9]);
+            obs = s.observation.clone();
+            elapsed.push(obs.last().copied().unwrap());
+            if s.done() {
+                assert_eq!(s.outcome, Some(Outcome::Timeout));
+                return (e.observation_size(), s.terminated, s.truncated, elapsed);
+            }
+        }
+    };
+    let (size, terminated, truncated, elapsed) = end_at_the_limit(true);
+    assert_eq!(size, 25);
+    assert!(terminated && !truncated);
+    assert_eq!(elapsed, [0.0, 0.25, 0.5, 0.75, 1.0]);
+    let (size, terminated, truncated, _) = end_at_the_limit(false);
+    assert_eq!(size, 24);
+    assert!(!terminated && truncated);
+    assert!(!toml::to_string(&task()).unwrap().contains("\ntime ="));
+}

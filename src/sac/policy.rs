@@ -14,6 +14,10 @@ impl<B: AutodiffBackend> Policy for Deterministic<'_, B> {
     fn act(&mut self, obs: &[f32]) -> Vec<f32> {
         self.0.act(obs, true)
     }
+
+    fn observation_size(&self) -> Option<usize> {
+        Some(self.0.observation_size())
+    }
 }
 
 /// The deterministic policy of an agent it owns (a loaded checkpoint).
@@ -22,6 +26,10 @@ pub struct DeterministicAgent<B: AutodiffBackend>(pub SacAgent<B>);
 impl<B: AutodiffBackend> Policy for DeterministicAgent<B> {
     fn act(&mut self, obs: &[f32]) -> Vec<f32> {
         Deterministic(&mut self.0).act(obs)
+    }
+
+    fn observation_size(&self) -> Option<usize> {
+        Some(self.0.observation_size())
     }
 }
 
@@ -32,5 +40,9 @@ pub struct OnlineMean<'a, B: AutodiffBackend>(pub &'a mut SacAgent<B>);
 impl<B: AutodiffBackend> Policy for OnlineMean<'_, B> {
     fn act(&mut self, obs: &[f32]) -> Vec<f32> {
         self.0.act_online_mean(obs)
+    }
+
+    fn observation_size(&self) -> Option<usize> {
+        Some(self.0.observation_size())
     }
 }

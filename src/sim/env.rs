@@ -16,7 +16,7 @@ use crate::sim::controller::{ACTION_SIZE, ActionMap, HybridController, Measureme
 use crate::sim::ik::{clamp_to_limits, dls_step, orientation_error};
 use crate::sim::physics::Physics;
 use crate::sim::scene::hole_in_world;
-use crate::sim::task::{self, OBSERVATION_SIZE, ObservationInput};
+use crate::sim::task::{self, ObservationInput};
 
 /// Height of the ready posture's tip above the hole (m).
 const READY_HEIGHT: f64 = 0.035;
@@ -387,6 +387,7 @@ impl PegInHoleEnv {
                 force: m.force,
                 torque: self.torque,
                 last_action: &self.last_action,
+                elapsed: self.stats.steps as f64 / self.task.reward.max_steps.max(1) as f64,
             },
         )
     }
@@ -446,7 +447,7 @@ fn start_seed(start: &EpisodeStart) -> u64 {
 
 impl Environment for PegInHoleEnv {
     fn observation_size(&self) -> usize {
-        OBSERVATION_SIZE
+        task::observation_size(&self.task.observation)
     }
 
     fn action_size(&self) -> usize {
@@ -488,7 +489,7 @@ impl Environment for PegInHoleEnv {
             self.done = true;
             self.stats.steps += 1;
             return Step {
-                observation: vec![0.0; OBSERVATION_SIZE],
+                observation: vec![0.0; self.observation_size()],
                 reward: self.task.reward.collision_penalty as f32,
                 terminated: true,
                 truncated: false,
@@ -520,7 +521,7 @@ impl Environment for PegInHoleEnv {
         self.stats.peak_force = self.stats.peak_force.max(peak);
         let unstable = self.physics.unstable();
         let observation = if unstable {
-            vec![0.0; OBSERVATION_SIZE]
+            vec![0.0; self.observation_size()]
         } else {
             self.observe()
         };
@@ -545,14 +546,17 @@ impl Environment for PegInHoleEnv {
         };
         let reward = task::step_reward(&self.task, &motion, outcome);
         self.done = outcome.is_some();
+        // With the time observed, the time limit is a state of the task like any other end.
+        let timeout = outcome == Some(Outcome::Timeout);
+        let timed = self.task.observation.time;
         Step {
             observation,
             reward: reward.total as f32,
             terminated: matches!(
                 outcome,
                 Some(Outcome::Success | Outcome::Collision | Outcome::Unstable)
-            ),
-            truncated: outcome == Some(Outcome::Timeout),
+            ) || (timeout && timed),
+            truncated: timeout && !timed,
             outcome,
             peak_force: peak as f32,
             force_cost: reward.force_cost as f32,

@@ -13,8 +13,14 @@ use crate::config::{
 };
 
 /// Observation layout: coarse goal error (3), fine goal error (3), velocity (3), force (3),
-/// torque (3), previous action (9).
+/// torque (3), previous action (9); with `[observation] time`, then the fraction of the time
+/// limit elapsed (1).
 pub const OBSERVATION_SIZE: usize = 24;
+
+/// The observation's length under `cfg`.
+pub fn observation_size(cfg: &ObservationConfig) -> usize {
+    OBSERVATION_SIZE + usize::from(cfg.time)
+}
 /// Observations are clipped to ±this after scaling.
 pub const OBSERVATION_CLIP: f32 = 5.0;
 
@@ -28,10 +34,12 @@ pub struct ObservationInput<'a> {
     pub force: Vector3<f64>,
     pub torque: Vector3<f64>,
     pub last_action: &'a [f32],
+    /// Steps taken over the time limit, in [0, 1].
+    pub elapsed: f64,
 }
 
 pub fn observation(cfg: &ObservationConfig, input: &ObservationInput) -> Vec<f32> {
-    let mut obs = Vec::with_capacity(OBSERVATION_SIZE);
+    let mut obs = Vec::with_capacity(observation_size(cfg));
     let error = input.goal - input.position;
     let mut push = |v: f64| obs.push((v as f32).clamp(-OBSERVATION_CLIP, OBSERVATION_CLIP));
     for i in 0..3 {
@@ -52,7 +60,10 @@ pub fn observation(cfg: &ObservationConfig, input: &ObservationInput) -> Vec<f32
     for &a in input.last_action {
         push(f64::from(a));
     }
-    debug_assert_eq!(obs.len(), OBSERVATION_SIZE);
+    if cfg.time {
+        push(input.elapsed);
+    }
+    debug_assert_eq!(obs.len(), observation_size(cfg));
     obs
 }
 
@@ -566,9 +577,17 @@ mod tests {
             force: Vector3::new(0.0, 1.0, -4.0),
             torque: Vector3::zeros(),
             last_action: &[0.0; 9],
+            elapsed: 0.25,
         };
         let obs = observation(&t.observation, &input);
         assert_eq!(obs.len(), OBSERVATION_SIZE);
+        // With the time observed, it comes last and nothing else moves.
+        let mut timed = t.observation.clone();
+        timed.time = true;
+        let with_time = observation(&timed, &input);
+        assert_eq!(with_time.len(), observation_size(&timed));
+        assert_eq!(with_time[..OBSERVATION_SIZE], obs[..]);
+        assert_eq!(with_time[OBSERVATION_SIZE], 0.25);
         let e = goal_error_from_observation(&t.observation, &obs);
         assert!((e - (input.goal - input.position)).norm() < 1e-7);
         let f = force_from_observation(&t.observation, &obs);

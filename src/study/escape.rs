@@ -192,6 +192,10 @@ impl<B: AutodiffBackend, A: BorrowMut<SacAgent<B>>> Policy for StallEscape<B, A>
     fn sampled(&self) -> bool {
         self.sampled
     }
+
+    fn observation_size(&self) -> Option<usize> {
+        Some(self.agent.borrow().observation_size())
+    }
 }
 
 #[cfg(test)]

@@ -92,6 +92,7 @@ fn evaluate_from(
     episodes: usize,
     reset: &mut ResetFn<'_>,
 ) -> Result<EvalReport> {
+    crate::env::check_observation_size(policy, env)?;
     let mut r = EvalReport {
         episodes,
         ..Default::default()

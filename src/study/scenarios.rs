@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use crate::config::TaskConfig;
 use crate::error::{Error, Result};
+use crate::sac::checkpoint::read_meta;
 use crate::sac::{Backend, LoadOptions, SacAgent};
 use crate::sim::PegInHoleEnv;
 use crate::sim::controller::ACTION_SIZE;
@@ -95,11 +96,19 @@ pub fn load_agent(path: &Path) -> Result<SacAgent<Backend>> {
             message: "not found".into(),
         });
     }
+    // 24 inputs, or 25 for an agent trained with the time observed (`[observation] time`);
+    // the cell it acts in is checked against it when it acts.
+    let observed = read_meta(path)?.observation_size;
+    let expected = if observed == OBSERVATION_SIZE + 1 {
+        observed
+    } else {
+        OBSERVATION_SIZE
+    };
     let (agent, _meta) = SacAgent::<Backend>::load(
         path,
         &Default::default(),
         &LoadOptions {
-            expect_observation_size: Some(OBSERVATION_SIZE),
+            expect_observation_size: Some(expected),
             expect_action_size: Some(ACTION_SIZE),
             keep_optimizer: false,
             seed: 0,

@@ -58,6 +58,7 @@ pub fn run_traced(
     start: usize,
     mut hook: impl FnMut(&mut PegInHoleEnv, Option<&TraceRow>) -> Result<()>,
 ) -> Result<Vec<TraceRow>> {
+    crate::env::check_observation_size(policy, env)?;
     let mut obs = env.reset_eval(start)?;
     policy.begin_episode();
     hook(env, None)?;

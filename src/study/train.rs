@@ -428,8 +428,10 @@ fn check_options(env: &dyn Environment, config: &SacConfig, opts: &TrainOptions)
     if opts.resume && opts.init.is_some() {
         return Err(Error::Invalid("resume and init cannot be combined".into()));
     }
-    // The escape reads the goal error and the force from a peg-in-hole observation.
-    if opts.eval_escape.is_some() && env.observation_size() != OBSERVATION_SIZE {
+    // The escape reads the goal error and the force from a peg-in-hole observation (with or
+    // without the time after them).
+    let peg_sizes = OBSERVATION_SIZE..=OBSERVATION_SIZE + 1;
+    if opts.eval_escape.is_some() && !peg_sizes.contains(&env.observation_size()) {
         return Err(Error::Invalid(format!(
             "the stall escape needs a peg-in-hole environment (observations of {OBSERVATION_SIZE}), not one of {}",
             env.observation_size()
