@@ -263,18 +263,26 @@ impl PolicyArgs {
         if self.acting.is_some() && self.policy != PolicyKind::Model {
             bail!("--acting applies to --policy model only");
         }
+        let agent = match self.policy {
+            PolicyKind::Model => Some(scenarios::load_agent(&self.model_path())?),
+            _ => None,
+        };
+        let task = match &agent {
+            Some(agent) => scenarios::observing_as(&task, agent),
+            None => task,
+        };
         let env = PegInHoleEnv::by_name(&self.robot, task.clone())?;
-        let policy: Box<dyn Policy> = match (self.policy, self.model_acting()) {
-            (PolicyKind::Model, Acting::StallEscape) => Box::new(StallEscape::<Backend, _>::new(
-                scenarios::load_agent(&self.model_path())?,
+        let policy: Box<dyn Policy> = match (agent, self.policy, self.model_acting()) {
+            (Some(agent), _, Acting::StallEscape) => Box::new(StallEscape::<Backend, _>::new(
+                agent,
                 task.observation.clone(),
             )),
-            (PolicyKind::Model, Acting::Mean) => Box::new(DeterministicAgent(
-                scenarios::load_agent(&self.model_path())?,
-            )),
-            (PolicyKind::Scripted, _) => Box::new(ScriptedPolicy::spiral(&task)),
-            (PolicyKind::Moment, _) => Box::new(ScriptedPolicy::new(&task, ScriptParams::moment())),
-            (PolicyKind::Straight, _) => Box::new(ScriptedPolicy::straight(&task)),
+            (Some(agent), _, Acting::Mean) => Box::new(DeterministicAgent(agent)),
+            (None, PolicyKind::Moment, _) => {
+                Box::new(ScriptedPolicy::new(&task, ScriptParams::moment()))
+            }
+            (None, PolicyKind::Straight, _) => Box::new(ScriptedPolicy::straight(&task)),
+            (None, _, _) => Box::new(ScriptedPolicy::spiral(&task)),
         };
         Ok((env, policy))
     }

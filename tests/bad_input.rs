@@ -286,26 +286,7 @@ fn handwritten(dir: &Path) -> Vec<Case> {
         );
         cases.push(eval_on(&p, names));
     };
-    // An agent trained without the time observed, in a task that observes it.
-    let timed = write(
-        dir,
-        "task-timed.toml",
-        &with_leaf(&task, "observation.time", Some(toml::Value::Boolean(true))),
-    );
-    let timed = timed.display().to_string();
     let mut cases = vec![
-        case(
-            &[
-                "eval",
-                "--robot",
-                "ur5e",
-                "--episodes",
-                "1",
-                "--task",
-                &timed,
-            ],
-            "the agent observes 24 inputs, the task 25",
-        ),
         Case {
             args: train(&[], &out("x.csv")),
             names: "x.csv: must end in .mpk".into(),

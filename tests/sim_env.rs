@@ -563,3 +563,30 @@ fn the_observed_time_makes_the_time_limit_terminal() {
     assert!(!terminated && truncated);
     assert!(!toml::to_string(&task()).unwrap().contains("\ntime ="));
 }
+
+/// An agent is evaluated in its task observed as it observes: the shipped agent (24 inputs)
+/// in a task that observes the time gets the time dropped, and an agent fed the wrong length
+/// is refused with one line instead of a panic.
+#[test]
+fn an_agent_acts_in_the_task_observed_as_it_observes() {
+    use pegrl::sac::{Backend, Deterministic, SacAgent, SacConfig};
+    use pegrl::study::escape::Acting;
+    use pegrl::study::eval::evaluate;
+    use pegrl::study::scenarios::{evaluate_model, load_agent, observing_as};
+    let mut timed = task();
+    timed.observation.time = true;
+    let model = pegrl::config::project_root().join("checkpoints/ur5e.mpk");
+    let agent = load_agent(&model).unwrap();
+    assert!(!observing_as(&timed, &agent).observation.time);
+    let report = evaluate_model("ur5e", &model, 1, &timed, Acting::Mean).unwrap();
+    assert_eq!(report.episodes, 1);
+    let mut wide =
+        SacAgent::<Backend>::new(SacConfig::default(), 25, 9, 7, &Default::default()).unwrap();
+    assert!(observing_as(&task(), &wide).observation.time);
+    let err = evaluate(&mut env("ur5e"), &mut Deterministic(&mut wide), 1).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("the agent observes 25 inputs, the task 24"),
+        "{err}"
+    );
+}

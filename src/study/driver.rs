@@ -86,7 +86,7 @@ pub fn train_recipe(recipe: &Recipe, run: &RunSettings) -> Result<TrainSummary> 
     opts.task_config = task_text(&task)?;
     opts.recipe = Some(recipe.to_toml_string());
     let mut script = ScriptedPolicy::new(&task, recipe.demonstrator.params());
-    let mut eval = evaluation_cell(&recipe.robot, &opts.task_config)?;
+    let mut eval = evaluation_cell(&recipe.robot, &task)?;
     let mut validation = validation_cell(recipe, &task)?;
     let cells = JudgingCells {
         eval: eval.as_mut().map(|c| c as &mut dyn Environment),
@@ -109,10 +109,13 @@ fn validation_cell(recipe: &Recipe, task: &TaskConfig) -> Result<Option<PegInHol
     PegInHoleEnv::by_name(&recipe.robot, task).map(Some)
 }
 
-/// The cell `pegrl eval` judges agents in (`configs/task.toml`), unless the run trains in it:
-/// its periodic evaluations are then the ones of the training environment.
-fn evaluation_cell(robot: &str, training_task: &str) -> Result<Option<PegInHoleEnv>> {
-    let task = TaskConfig::load(&TaskConfig::default_path())?;
+/// The cell `pegrl eval` judges agents in (`configs/task.toml`, observed as the run observes),
+/// unless the run trains in it: its periodic evaluations are then the ones of the training
+/// environment.
+fn evaluation_cell(robot: &str, training: &TaskConfig) -> Result<Option<PegInHoleEnv>> {
+    let training_task = task_text(training)?;
+    let mut task = TaskConfig::load(&TaskConfig::default_path())?;
+    task.observation.time = training.observation.time;
     if task_text(&task)? == training_task {
         return Ok(None);
     }

@@ -20,7 +20,7 @@ use crate::sim::scripted::{ScriptParams, ScriptedPolicy};
 use crate::sim::task::sample_start;
 use crate::study::escape::Acting;
 use crate::study::eval::{EvalReport, evaluate};
-use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, UR5E_MODEL, load_agent};
+use crate::study::scenarios::{FINETUNED_MODEL, PANDA_MODEL, UR5E_MODEL, load_agent, observing_as};
 use crate::study::stats::wilson_interval;
 
 /// Which starts a variant runs.
@@ -242,13 +242,14 @@ pub fn evaluate_cell(
     let starts = variant_starts(variant, &task, fixed);
     let n = starts.len();
     let profile = RobotProfile::by_name(&contender.robot)?;
-    let mut env = PegInHoleEnv::new(profile, task.clone(), starts)?;
     let report = match (&contender.model, &contender.script) {
         (Some(model), _) => {
             let mut agent = load_agent(model)?;
+            let mut env = PegInHoleEnv::new(profile, observing_as(&task, &agent), starts)?;
             contender.acting.evaluate(&mut env, &mut agent, n)?
         }
         (None, Some(params)) => {
+            let mut env = PegInHoleEnv::new(profile, task.clone(), starts)?;
             let mut policy = ScriptedPolicy::new(&task, params.clone());
             evaluate(&mut env, &mut policy, n)?
         }

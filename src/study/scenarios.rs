@@ -117,6 +117,15 @@ pub fn load_agent(path: &Path) -> Result<SacAgent<Backend>> {
     Ok(agent)
 }
 
+/// `task` observed as `agent` observes: with the time when it was trained with it
+/// (`[observation] time`). What an agent takes in is its own; the cell's physics, starts and
+/// rules stay the task's.
+pub fn observing_as(task: &TaskConfig, agent: &SacAgent<Backend>) -> TaskConfig {
+    let mut task = task.clone();
+    task.observation.time = agent.observation_size() == OBSERVATION_SIZE + 1;
+    task
+}
+
 /// Evaluation of a checkpoint on a robot over the first `episodes` fixed starts, acting
 /// deterministically (`Acting::Mean`) or with the stall escape.
 pub fn evaluate_model(
@@ -127,7 +136,7 @@ pub fn evaluate_model(
     acting: Acting,
 ) -> Result<EvalReport> {
     let mut agent = load_agent(model)?;
-    let mut env = PegInHoleEnv::by_name(robot, task.clone())?;
+    let mut env = PegInHoleEnv::by_name(robot, observing_as(task, &agent))?;
     acting.evaluate(&mut env, &mut agent, episodes)
 }
 
