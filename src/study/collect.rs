@@ -428,9 +428,13 @@ fn spread_notes(runs: &[RunResult], judged: Acting) -> String {
     s += " Periodic evaluations are those in the evaluation cell (`configs/task.toml`), where \
           the log has them, ";
     s += match judged {
-        Acting::StallEscape => "of the agent acting with the stall escape (beside: on tanh(mean)).",
+        Acting::StallEscape => {
+            "of the agent acting with the stall escape (beside: on tanh(mean), after the same \
+             first 95 %)."
+        }
         Acting::Mean => {
-            "of the agent acting on tanh(mean) (beside, where logged: with the stall escape)."
+            "of the agent acting on tanh(mean) (beside, where logged: with the stall escape, \
+             after the same first 95 %)."
         }
     };
     if runs.iter().any(|r| r.min_after_95_training_cell.is_some()) {
@@ -830,7 +834,7 @@ mod tests {
         assert!(md.contains("| 92 % (mean 94 %) |"), "{md}");
         assert!(md.contains("| 92 % (mean 70 %) |"), "{md}");
         assert!(
-            md.contains("acting with the stall escape (beside: on tanh(mean))"),
+            md.contains("acting with the stall escape (beside: on tanh(mean), after the same"),
             "{md}"
         );
     }
