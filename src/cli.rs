@@ -282,6 +282,7 @@ impl PolicyArgs {
                 Box::new(ScriptedPolicy::new(&task, ScriptParams::moment()))
             }
             (None, PolicyKind::Straight, _) => Box::new(ScriptedPolicy::straight(&task)),
+            // --policy scripted (a model always has its agent).
             (None, _, _) => Box::new(ScriptedPolicy::spiral(&task)),
         };
         Ok((env, policy))
