@@ -136,15 +136,14 @@ pub fn find_runs(dir: &Path) -> Result<Vec<(String, u64, PathBuf)>> {
     Ok(runs)
 }
 
-/// Evaluate one run on `episodes` fixed starts of `task`.
+/// Evaluate one run on `episodes` fixed starts of `task`; `curve` is its training log, with
+/// the acting its periodic evaluations are judged by.
 pub fn evaluate_run(
-    name: &str,
-    seed: u64,
-    out: &Path,
+    (name, seed, out): (&str, u64, &Path),
+    curve: TrainingCurve,
     task: &TaskConfig,
     episodes: usize,
     acting: Acting,
-    judging: Acting,
 ) -> Result<RunResult> {
     let meta = read_meta(out)?;
     let robot = meta.env_name.clone();
@@ -155,8 +154,6 @@ pub fn evaluate_run(
     let selected = evaluate_model(&robot, &best, episodes, task, acting)?;
     let last = evaluate_model(&robot, out, episodes, task, acting)?;
     let other = evaluate_model(other_arm(&robot), &best, episodes, task, acting)?;
-    let mut curve = read_training_csv(&out.with_extension("csv"), name)?;
-    curve.acting = judging;
     let judged_acting = curve.judged_acting();
     let first_95 = curve.first_reaching(95.0);
     let first_95_learning = curve.first_reaching_after(95.0, critic_only_until as f64);
@@ -510,15 +507,14 @@ fn ratio_cell(spread: &Option<Spread>, per_seed: &[f64]) -> String {
 
 /// How the report judges the runs' periodic evaluations: as the agents act, if every log has
 /// those evaluations in its judged cell, else all on `tanh(mean)` (one way for every run).
-fn judging(runs: &[(String, u64, PathBuf)], acting: Acting) -> Result<Acting> {
-    for (name, _, out) in runs {
-        let mut curve = read_training_csv(&out.with_extension("csv"), name)?;
-        curve.acting = acting;
-        if curve.judged_acting() != acting {
-            return Ok(Acting::Mean);
-        }
+fn judge(curves: &mut [TrainingCurve], acting: Acting) {
+    let all = curves.iter_mut().all(|c| {
+        c.acting = acting;
+        c.judged_acting() == acting
+    });
+    for c in curves.iter_mut() {
+        c.acting = if all { acting } else { Acting::Mean };
     }
-    Ok(acting)
 }
 
 /// Evaluate every run under `dir` and write `seeds.{md,json,png}` into `out`.
@@ -530,12 +526,19 @@ pub fn collect(
     acting: Acting,
 ) -> Result<Vec<RunResult>> {
     let found = find_runs(dir)?;
-    let judging = judging(&found, acting)?;
+    let mut curves = (found.iter())
+        .map(|(name, _, out)| read_training_csv(&out.with_extension("csv"), name))
+        .collect::<Result<Vec<_>>>()?;
+    judge(&mut curves, acting);
     let mut runs = Vec::new();
-    for (name, seed, path) in found {
+    for ((name, seed, path), curve) in found.iter().zip(curves) {
         eprintln!("{name} seed {seed}: evaluating {}", path.display());
         runs.push(evaluate_run(
-            &name, seed, &path, task, episodes, acting, judging,
+            (name, *seed, path),
+            curve,
+            task,
+            episodes,
+            acting,
         )?);
     }
     let spreads = spreads(&runs);
