@@ -232,6 +232,8 @@ impl Spread {
 pub struct RecipeSpread {
     pub name: String,
     pub seeds: usize,
+    /// How its seeds' periodic evaluations are judged (the same for every seed of a recipe).
+    pub judged_acting: Acting,
     pub selected_success: Option<Spread>,
     pub last_success: Option<Spread>,
     pub selected_steps: Option<Spread>,
@@ -264,7 +266,8 @@ pub struct RecipeSpread {
 }
 
 /// A fine-tuning run's `first` 95 % over the first 95 % of the run from scratch on its arm
-/// and seed.
+/// and seed, judged as the fine-tuning is (in the judged cell, acting the same way) where the
+/// scratch run's log has those evaluations.
 fn ratio_to_scratch(
     run: &RunResult,
     first: fn(&RunResult) -> Option<f64>,
@@ -273,7 +276,12 @@ fn ratio_to_scratch(
     let scratch = runs
         .iter()
         .find(|r| !r.fine_tuned && r.robot == run.robot && r.seed == run.seed)?;
-    Some(first(run)? / scratch.first_95?)
+    let judged_alike = (scratch.curve.in_judged_cell(run.judged_acting)).filter(|p| !p.is_empty());
+    let scratch_first = match judged_alike {
+        Some(points) => TrainingCurve::first_after(points, 95.0, f64::NEG_INFINITY),
+        None => scratch.first_95,
+    };
+    Some(first(run)? / scratch_first?)
 }
 
 /// Per recipe, in the order the runs come.
@@ -307,6 +315,7 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
             RecipeSpread {
                 name: name.to_string(),
                 seeds: mine.len(),
+                judged_acting: mine.first().map_or(Acting::Mean, |r| r.judged_acting),
                 selected_success: of(&|r| r.selected.success_pct),
                 last_success: of(&|r| r.last.success_pct),
                 selected_steps: of(&|r| r.selected.mean_steps),
@@ -332,8 +341,6 @@ pub fn spreads(runs: &[RunResult]) -> Vec<RecipeSpread> {
 
 /// The whole report: per-run rows, then the spread per recipe.
 pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -> String {
-    let judged = runs.first().map_or(Acting::Mean, |r| r.judged_acting);
-    let beside = judged.other().label();
     let mut s = format!(
         "# Seeds\n\nEvery run's agent kept by validation (selected) and its last agent, each on \
          {episodes} fixed starts of its arm; the selected one also on the other arm (zero-shot). \
@@ -362,11 +369,11 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
                     r.min_after_95_training_cell,
                     r.min_after_95_training_cell_beside
                 ],
-                beside,
+                r.judged_acting.other().label(),
             ),
         );
     }
-    s += &spread_notes(runs, judged);
+    s += &spread_notes(runs, spreads);
     s += "\n\n\
           | recipe | seeds | selected: success | last: success | mean steps | peak force (N) | other arm | first 95 % (reached) | min eval after 95 % | first 95 % vs scratch |\n\
           |---|---|---|---|---|---|---|---|---|---|\n";
@@ -397,7 +404,7 @@ pub fn markdown(runs: &[RunResult], spreads: &[RecipeSpread], episodes: usize) -
                     r.min_after_95_training_cell,
                     r.min_after_95_training_cell_beside
                 ],
-                beside,
+                r.judged_acting.other().label(),
             ),
             ratio,
         );
@@ -415,8 +422,8 @@ fn first_95_cell(r: &RunResult) -> String {
     }
 }
 
-/// What the spread table's columns mean, and how the periodic evaluations were judged.
-fn spread_notes(runs: &[RunResult], judged: Acting) -> String {
+/// What the spread table's columns mean, and how each recipe's periodic evaluations were judged.
+fn spread_notes(runs: &[RunResult], spreads: &[RecipeSpread]) -> String {
     let mut s = String::new();
     s += "\nAcross seeds: mean ± std (worst seed: the lowest success, the most steps and force, \
           the latest first 95 %). For a fine-tuning recipe, its first 95 % over the run from \
@@ -424,15 +431,28 @@ fn spread_notes(runs: &[RunResult], judged: Acting) -> String {
           first 95 % after its critic-only phase, when its own actor has learned the skill.";
     s += " Periodic evaluations are those in the evaluation cell (`configs/task.toml`), where \
           the log has them, ";
-    s += match judged {
-        Acting::StallEscape => {
-            "of the agent acting with the stall escape (beside: on tanh(mean), after the same \
-             first 95 %)."
-        }
-        Acting::Mean => {
-            "of the agent acting on tanh(mean) (beside, where logged: with the stall escape, \
-             after the same first 95 %)."
-        }
+    let judged_so = |acting: Acting| -> Vec<&str> {
+        (spreads.iter())
+            .filter(|r| r.judged_acting == acting)
+            .map(|r| r.name.as_str())
+            .collect()
+    };
+    let (escape, mean) = (judged_so(Acting::StallEscape), judged_so(Acting::Mean));
+    s += &match (escape.is_empty(), mean.is_empty()) {
+        (false, true) => "of the agent acting with the stall escape (beside: on tanh(mean), \
+                          after the same first 95 %)."
+            .to_string(),
+        (true, _) => "of the agent acting on tanh(mean) (beside, where logged: with the stall \
+                      escape, after the same first 95 %)."
+            .to_string(),
+        (false, false) => format!(
+            "per recipe: acting with the stall escape for {} (beside: on tanh(mean), after the \
+             same first 95 %), on tanh(mean) for {}, whose logs lack the escape's evaluations \
+             there (beside, where logged: with the stall escape). A fine-tuning's first 95 % is \
+             set over its scratch run's judged the same way.",
+            escape.join(", "),
+            mean.join(", ")
+        ),
     };
     if runs.iter().any(|r| r.min_after_95_training_cell.is_some()) {
         s += " \"training cell\": the lowest on the same starts in the nominal cell of the \
@@ -505,15 +525,21 @@ fn ratio_cell(spread: &Option<Spread>, per_seed: &[f64]) -> String {
     })
 }
 
-/// How the report judges the runs' periodic evaluations: as the agents act, if every log has
-/// those evaluations in its judged cell, else all on `tanh(mean)` (one way for every run).
-fn judge(curves: &mut [TrainingCurve], acting: Acting) {
-    let all = curves.iter_mut().all(|c| {
-        c.acting = acting;
-        c.judged_acting() == acting
-    });
+/// How the report judges each recipe's periodic evaluations: as the agents act, if every log
+/// of that recipe has those evaluations in its judged cell, else all of its seeds on
+/// `tanh(mean)` (one way for every seed of a recipe). `names[i]` is the recipe of `curves[i]`.
+fn judge(curves: &mut [TrainingCurve], names: &[&str], acting: Acting) {
     for c in curves.iter_mut() {
-        c.acting = if all { acting } else { Acting::Mean };
+        c.acting = acting;
+    }
+    let lacking: Vec<&str> = (names.iter().zip(curves.iter()))
+        .filter(|(_, c)| c.judged_acting() != acting)
+        .map(|(name, _)| *name)
+        .collect();
+    for (name, c) in names.iter().zip(curves.iter_mut()) {
+        if lacking.contains(name) {
+            c.acting = Acting::Mean;
+        }
     }
 }
 
@@ -529,7 +555,8 @@ pub fn collect(
     let mut curves = (found.iter())
         .map(|(name, _, out)| read_training_csv(&out.with_extension("csv"), name))
         .collect::<Result<Vec<_>>>()?;
-    judge(&mut curves, acting);
+    let names: Vec<&str> = found.iter().map(|(name, _, _)| name.as_str()).collect();
+    judge(&mut curves, &names, acting);
     let mut runs = Vec::new();
     for ((name, seed, path), curve) in found.iter().zip(curves) {
         eprintln!("{name} seed {seed}: evaluating {}", path.display());
@@ -838,6 +865,63 @@ mod tests {
         assert!(md.contains("| 92 % (mean 70 %) |"), "{md}");
         assert!(
             md.contains("acting with the stall escape (beside: on tanh(mean), after the same"),
+            "{md}"
+        );
+    }
+
+    /// A recipe is judged with the escape only if every one of its logs has the escape's
+    /// evaluations in the judged cell; another recipe's missing rows do not change it.
+    #[test]
+    fn each_recipe_is_judged_with_the_escape_only_if_all_its_logs_have_it() {
+        let with_rows = || TrainingCurve {
+            eval_success: vec![(5000.0, 90.0)],
+            cell_escape_success: vec![(5000.0, 96.0)],
+            ..Default::default()
+        };
+        let without = TrainingCurve {
+            eval_success: vec![(5000.0, 90.0)],
+            ..Default::default()
+        };
+        let mut curves = vec![with_rows(), with_rows(), with_rows(), without];
+        let names = ["panda", "panda", "ur5e", "ur5e"];
+        judge(&mut curves, &names, Acting::StallEscape);
+        let judged: Vec<Acting> = curves.iter().map(TrainingCurve::judged_acting).collect();
+        assert_eq!(
+            judged,
+            [
+                Acting::StallEscape,
+                Acting::StallEscape,
+                Acting::Mean,
+                Acting::Mean
+            ]
+        );
+        judge(&mut curves, &names, Acting::Mean);
+        assert!(curves.iter().all(|c| c.judged_acting() == Acting::Mean));
+    }
+
+    /// With recipes judged both ways, the report names which is which, and a fine-tuning's
+    /// first 95 % is set over its scratch run's judged as the fine-tuning is.
+    #[test]
+    fn mixed_judging_is_named_and_the_ratio_is_judged_alike() {
+        let mut scratch = run("panda", 0, false, Some(40_000.0));
+        scratch.judged_acting = Acting::StallEscape;
+        scratch.curve = TrainingCurve {
+            eval_success: vec![(40_000.0, 90.0), (50_000.0, 100.0)],
+            cell_escape_success: vec![(40_000.0, 96.0), (50_000.0, 100.0)],
+            acting: Acting::StallEscape,
+            ..Default::default()
+        };
+        let tuned = run("panda_from_ur5e", 0, true, Some(10_000.0));
+        let runs = vec![scratch, tuned];
+        let spreads = super::spreads(&runs);
+        assert_eq!(spreads[1].first_95_vs_scratch_per_seed, [0.2]);
+        let md = markdown(&runs, &spreads, 100);
+        assert!(
+            md.contains("per recipe: acting with the stall escape for panda (beside"),
+            "{md}"
+        );
+        assert!(
+            md.contains("on tanh(mean) for panda_from_ur5e, whose"),
             "{md}"
         );
     }
